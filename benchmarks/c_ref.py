@@ -1,0 +1,148 @@
+"""Build and call the plain-C reference of the flight model (``benchmarks/c_reference/``).
+
+    from benchmarks import c_ref
+    lib = c_ref.build()                      # gcc -O3 -march=native -fopenmp -fno-math-errno (cached)
+    model = c_ref.pack(jf.bourg())           # the flat parameter vector the C code reads
+    y = c_ref.state_rows(state, np.float32)  # (13, N) rows: position, velocity, quaternion, omega
+    lib.rollout(model, controls, y, steps=100, dt=0.01, integrator="euler")   # in place
+
+The parameters are taken from ``numpy_reference.model_from_aircraft`` (mass
+properties, tables without padding, ISA layer values), so the C code sees the
+same numbers as the NumPy reference it is tested against
+(``tests/test_c_reference.py``). gcc is required: ``build`` raises with the
+command and its output when compilation fails.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import hashlib
+import os
+import shutil
+import subprocess
+import tempfile
+from pathlib import Path
+
+import numpy as np
+
+from . import numpy_reference as ref
+
+SRC = Path(__file__).resolve().parent / "c_reference"
+# -fno-math-errno changes no value (only whether sqrt/exp set errno); without it every sqrt
+# keeps a branch to libm and gcc leaves those loops scalar. -mprefer-vector-width=512: gcc's
+# default on AVX-512 machines is 256-bit vectors (jaxflight's benchmarks set XLA's equivalent).
+BASE_FLAGS = ["-O3", "-march=native", "-fopenmp", "-fno-math-errno", "-mprefer-vector-width=512"]
+VARIANTS = {"c": [], "c-fastmath": ["-ffast-math"]}
+EL_HEADER = 21  # doubles per element before its tables (jf_ref.c)
+CONTROL_ORDER = ("throttle", "aileron", "elevator", "rudder", "flap")
+
+
+def _cache_dir() -> Path:
+    d = Path(os.environ.get("JAXFLIGHT_CREF_CACHE", Path(tempfile.gettempdir()) / f"jaxflight-cref-{os.getuid()}"))
+    d.mkdir(parents=True, exist_ok=True)
+    return d
+
+
+def compiler() -> str:
+    cc = os.environ.get("CC", "gcc")
+    if shutil.which(cc) is None:
+        raise RuntimeError(f"the C reference needs a C compiler: {cc!r} not found on PATH (install gcc, or set CC)")
+    return cc
+
+
+def compile_c(source: str, extra_flags=(), shared: bool = True, name: str | None = None) -> Path:
+    """Compile ``c_reference/<source>`` (cached by source text and flags); returns the output path."""
+    cc = compiler()
+    flags = BASE_FLAGS + list(extra_flags) + (["-shared", "-fPIC"] if shared else [])
+    text = "".join((SRC / f).read_text() for f in sorted(os.listdir(SRC)) if f.endswith((".c", ".h")))
+    key = hashlib.sha256((text + " ".join([cc] + flags)).encode()).hexdigest()[:16]
+    out = _cache_dir() / f"{name or Path(source).stem}-{key}{'.so' if shared else ''}"
+    if not out.exists():
+        tmp = out.with_name(out.name + f".{os.getpid()}.tmp")
+        cmd = [cc, *flags, "-o", str(tmp), str(SRC / source), "-lmvec", "-lm"]
+        proc = subprocess.run(cmd, capture_output=True, text=True)
+        if proc.returncode:
+            raise RuntimeError(f"compiling the C reference failed: {' '.join(cmd)}\n{proc.stdout}{proc.stderr}")
+        os.replace(tmp, out)
+    return out
+
+
+class CLib:
+    """The compiled reference: ``rollout`` advances (13, N) float32/float64 rows in place."""
+
+    def __init__(self, variant: str = "c"):
+        self.variant = variant
+        self.flags = BASE_FLAGS + VARIANTS[variant]
+        self.path = compile_c("jf_ref.c", VARIANTS[variant], name=f"jf_ref-{variant}")
+        self._lib = ctypes.CDLL(str(self.path))
+        dp = ctypes.POINTER(ctypes.c_double)
+        for sfx, real in (("f32", ctypes.c_float), ("f64", ctypes.c_double)):
+            fn = getattr(self._lib, f"jf_rollout_{sfx}")
+            fn.argtypes = [dp, dp, ctypes.POINTER(real), ctypes.c_long, ctypes.c_long, ctypes.c_double, ctypes.c_int]
+            fn.restype = None
+        self.block = self._lib.jf_block()
+        self.fast_math = bool(self._lib.jf_fast_math())
+
+    def rollout(self, params: np.ndarray, controls, y: np.ndarray, steps: int, dt: float, integrator: str = "euler"):
+        """Advance ``y`` ((13, N) C-contiguous float32 or float64) by ``steps`` steps, in place."""
+        if integrator not in ("euler", "rk4"):
+            raise ValueError(f"integrator must be 'euler' or 'rk4', got {integrator!r}")
+        if y.ndim != 2 or y.shape[0] != 13 or not y.flags.c_contiguous or y.dtype not in (np.float32, np.float64):
+            raise ValueError(f"y must be a C-contiguous (13, N) float32/float64 array, got {y.shape} {y.dtype}")
+        u = np.array([float(controls.get(k, 0.0)) for k in CONTROL_ORDER]) if isinstance(controls, dict) else \
+            np.asarray(controls, np.float64)
+        p = np.ascontiguousarray(params, np.float64)
+        sfx, real = ("f32", ctypes.c_float) if y.dtype == np.float32 else ("f64", ctypes.c_double)
+        dp = ctypes.POINTER(ctypes.c_double)
+        getattr(self._lib, f"jf_rollout_{sfx}")(
+            p.ctypes.data_as(dp), u.ctypes.data_as(dp), y.ctypes.data_as(ctypes.POINTER(real)),
+            y.shape[1], int(steps), float(dt), int(integrator == "rk4"))
+        return y
+
+
+_LIBS: dict = {}
+
+
+def build(variant: str = "c") -> CLib:
+    """The compiled reference library (``"c"``: ``BASE_FLAGS``; ``"c-fastmath"``: plus -ffast-math)."""
+    if variant not in _LIBS:
+        _LIBS[variant] = CLib(variant)
+    return _LIBS[variant]
+
+
+def pack(aircraft, gravity: float = ref.STANDARD_GRAVITY) -> np.ndarray:
+    """The flat float64 parameter vector of ``jf_ref.c`` for a ``jaxflight.Aircraft``."""
+    model = ref.model_from_aircraft(aircraft)
+    n_el = len(model.tables)
+    kmax = max(len(t.alpha) for t in model.tables)
+    head = [n_el, kmax, model.mass, model.max_thrust, model.thrust_lapse, gravity,
+            *model.inertia.ravel(), *model.inertia_inv.ravel(),
+            *ref._ISA_BASE, *ref._ISA_T, *ref._ISA_P, *ref._ISA_LAPSE,
+            ref.GAS_CONSTANT_AIR, ref.STANDARD_GRAVITY / ref.GAS_CONSTANT_AIR, ref.EARTH_RADIUS, ref.SEA_LEVEL_DENSITY]
+    blocks = []
+    for e, t in enumerate(model.tables):
+        k = len(t.alpha)
+        pad = lambda rows: np.pad(np.atleast_2d(rows), ((0, 0), (0, kmax - k)), mode="edge").ravel()  # noqa: E731
+        blocks.append(np.concatenate([
+            model.r[e], [model.incidence[e], model.dihedral[e], model.area[e]],
+            model.deflection_mix[e], model.incidence_mix[e],
+            [float(t.symmetric), float(t.seed_cliff), t.cd90, t.cd0_plate, t.blend_deg, k, 0.0],
+            pad(t.alpha), pad(t.cl), pad(t.cd)]))
+        assert len(blocks[-1]) == EL_HEADER + 7 * kmax
+    return np.concatenate([np.asarray(head, np.float64)] + blocks)
+
+
+def state_rows(state, dtype=np.float64) -> np.ndarray:
+    """(13, N) C-contiguous rows from a ``jaxflight.State`` (or anything with its four (N, k) fields)."""
+    return np.ascontiguousarray(np.concatenate([np.asarray(state.position, np.float64).T,
+                                                np.asarray(state.velocity, np.float64).T,
+                                                np.asarray(state.quaternion, np.float64).T,
+                                                np.asarray(state.angular_velocity, np.float64).T]), dtype=dtype)
+
+
+def peak_flops(seconds: float = 0.3) -> dict:
+    """This CPU's measured FMA peak [FLOP/s] (float32, float64), all OpenMP threads: ``c_reference/peak.c``."""
+    exe = compile_c("peak.c", shared=False, name="peak")
+    out = subprocess.run([str(exe), str(seconds)], capture_output=True, text=True, check=True).stdout
+    vals = dict(line.split("=") for line in out.split())
+    return {k: float(v) for k, v in vals.items()}

@@ -1,0 +1,340 @@
+/* jaxflight's flight model in plain C: one block of lanes, one floating-point type.
+ *
+ * Included twice by jf_ref.c, with REAL = float / double and SFX = f32 / f64.
+ * The model is the one of benchmarks/numpy_reference.py (which is checked against
+ * jaxflight in float64 by tests/test_numpy_reference.py), written here from it:
+ *   - per element: local air velocity v + omega x r; angle of attack
+ *     atan2(-v.n, v.c) [deg]; C_L, C_D from the element's piecewise-linear table
+ *     (a + b x + sum_k c_k max(x - x_k, 0) over the clipped angle, the flap's
+ *     down/up rows blended in by the deflection; symmetric tables odd in C_L),
+ *     blended into a flat plate past the table's ends with a smoothstep weight
+ *     (or the seed's cliff); drag along -v, lift along n - (n.d) d, 0.5 rho V^2 S C;
+ *   - thrust throttle * T_max * (rho / rho_SL)^lapse along body +x;
+ *   - ISA density (US 1976, five layers, geopotential altitude);
+ *   - gravity; quaternion (w, x, y, z) body -> world 6-DOF rigid body;
+ *   - explicit Euler or classical RK4, the quaternion renormalised after each step.
+ * Controls are one set shared by all lanes (so each element's normal, chord and
+ * blended table are computed once per call, as jaxflight's benchmark bakes them
+ * in as constants). No stall flags or health checks (jaxflight computes both).
+ *
+ * Loops run over a block of BLOCK lanes held in structure-of-arrays buffers, one
+ * simple loop per stage, so that gcc vectorises each of them; the loops that call
+ * libm (atan2, exp, log) vectorise through glibc's libmvec: jf_ref.c declares the vector
+ * variants that glibc's own headers declare only under -ffast-math.
+ */
+
+#define CAT2(a, b) a##_##b
+#define CAT(a, b) CAT2(a, b)
+#define PREP CAT(prep, SFX)
+#define DERIV CAT(deriv, SFX)
+#define STEP_BLOCK CAT(step_block, SFX)
+#define PREPARE CAT(prepare, SFX)
+#define ROLLOUT CAT(jf_rollout, SFX)
+
+typedef struct {
+    int n_el;                  /* elements with area > 0 */
+    REAL mass, thrust, gravity;
+    REAL inertia[9], inertia_inv[9];
+    REAL isa_base[JF_ISA_LAYERS], isa_t[JF_ISA_LAYERS], isa_p[JF_ISA_LAYERS], isa_lapse[JF_ISA_LAYERS];
+    REAL isa_g_inv_lapse[JF_ISA_LAYERS], isa_iso[JF_ISA_LAYERS]; /* -g/(R L) (0 if L = 0), 1 if L = 0 */
+    REAL isa_g_over_r, isa_gas, earth_radius, rho_sl, thrust_lapse;
+    REAL r[JF_MAX_EL][3], n[JF_MAX_EL][3], c[JF_MAX_EL][3], area[JF_MAX_EL];
+    int symmetric[JF_MAX_EL], seed_cliff[JF_MAX_EL], nk[JF_MAX_EL];
+    REAL lo[JF_MAX_EL], hi[JF_MAX_EL], cd90[JF_MAX_EL], cd0p[JF_MAX_EL], inv_blend[JF_MAX_EL];
+    REAL knot[JF_MAX_EL][JF_MAX_K];
+    REAL cl0[JF_MAX_EL], cd0[JF_MAX_EL];               /* values at the first knot */
+    REAL dcl[JF_MAX_EL][JF_MAX_K], dcd[JF_MAX_EL][JF_MAX_K]; /* slope changes at knots 0..K-2 */
+} PREP;
+
+/* Unpack the flat parameter vector (layout: jf_ref.c) and bake in the controls. */
+static void PREPARE(const double *p, const double *controls, PREP *m)
+{
+    int n_all = (int)p[0], kmax = (int)p[1];
+    double thr = controls[0] < 0 ? 0 : controls[0] > 1 ? 1 : controls[0];
+    double surf[4];
+    for (int j = 0; j < 4; j++) {
+        double u = controls[1 + j];
+        surf[j] = u < -1 ? -1 : u > 1 ? 1 : u;
+    }
+    m->mass = (REAL)p[2];
+    m->thrust = (REAL)(thr * p[3]);
+    m->thrust_lapse = (REAL)p[4];
+    m->gravity = (REAL)p[5];
+    for (int i = 0; i < 9; i++) {
+        m->inertia[i] = (REAL)p[6 + i];
+        m->inertia_inv[i] = (REAL)p[15 + i];
+    }
+    for (int k = 0; k < JF_ISA_LAYERS; k++) {
+        m->isa_base[k] = (REAL)p[24 + k];
+        m->isa_t[k] = (REAL)p[24 + JF_ISA_LAYERS + k];
+        m->isa_p[k] = (REAL)p[24 + 2 * JF_ISA_LAYERS + k];
+        m->isa_lapse[k] = (REAL)p[24 + 3 * JF_ISA_LAYERS + k];
+    }
+    const double *h = p + 24 + 4 * JF_ISA_LAYERS;
+    m->isa_gas = (REAL)h[0];
+    m->isa_g_over_r = (REAL)h[1];
+    for (int k = 0; k < JF_ISA_LAYERS; k++) {
+        double lapse = p[24 + 3 * JF_ISA_LAYERS + k];
+        m->isa_iso[k] = lapse == 0.0 ? 1 : 0;
+        m->isa_g_inv_lapse[k] = lapse == 0.0 ? 0 : (REAL)(-h[1] / lapse);
+    }
+    m->earth_radius = (REAL)h[2];
+    m->rho_sl = (REAL)h[3];
+    const double *el = h + 4;
+    int stride = JF_EL_HEADER + 7 * kmax;
+    int e = 0;
+    for (int a = 0; a < n_all; a++, el += stride) {
+        double area = el[5];
+        if (area == 0.0) continue; /* no aerodynamic force (the seed's fuselage) */
+        double inc = el[3], dih = el[4], defl = 0.0;
+        for (int j = 0; j < 4; j++) {
+            defl += el[6 + j] * surf[j];
+            inc += el[10 + j] * surf[j];
+        }
+        defl = defl < -1 ? -1 : defl > 1 ? 1 : defl;
+        double si = sin(inc), ci = cos(inc), sd = sin(dih), cdh = cos(dih);
+        for (int i = 0; i < 3; i++) m->r[e][i] = (REAL)el[i];
+        m->n[e][0] = (REAL)si; m->n[e][1] = (REAL)(ci * sd); m->n[e][2] = (REAL)(ci * cdh);
+        m->c[e][0] = (REAL)ci; m->c[e][1] = (REAL)(-si * sd); m->c[e][2] = (REAL)(-si * cdh);
+        m->area[e] = (REAL)area;
+        m->symmetric[e] = el[14] > 0.5;
+        m->seed_cliff[e] = el[15] > 0.5;
+        m->cd90[e] = (REAL)el[16];
+        m->cd0p[e] = (REAL)el[17];
+        m->inv_blend[e] = (REAL)(1.0 / el[18]);
+        int nk = (int)el[19];
+        m->nk[e] = nk;
+        const double *kn = el + JF_EL_HEADER, *cl = kn + kmax, *cd = cl + 3 * kmax;
+        double up = defl < 0 ? -defl : 0.0, down = defl > 0 ? defl : 0.0;
+        double vl[JF_MAX_K], vd[JF_MAX_K];
+        for (int k = 0; k < nk; k++) {
+            vl[k] = cl[k] + down * (cl[kmax + k] - cl[k]) + up * (cl[2 * kmax + k] - cl[k]);
+            vd[k] = cd[k] + down * (cd[kmax + k] - cd[k]) + up * (cd[2 * kmax + k] - cd[k]);
+            m->knot[e][k] = (REAL)kn[k];
+        }
+        m->lo[e] = (REAL)kn[0];
+        m->hi[e] = (REAL)kn[nk - 1];
+        m->cl0[e] = (REAL)vl[0];
+        m->cd0[e] = (REAL)vd[0];
+        double sl_prev = 0.0, sd_prev = 0.0;
+        for (int k = 0; k < nk - 1; k++) {
+            double w = kn[k + 1] - kn[k];
+            double sl = (vl[k + 1] - vl[k]) / w, sdd = (vd[k + 1] - vd[k]) / w;
+            m->dcl[e][k] = (REAL)(sl - sl_prev);
+            m->dcd[e][k] = (REAL)(sdd - sd_prev);
+            sl_prev = sl;
+            sd_prev = sdd;
+        }
+        e++;
+    }
+    m->n_el = e;
+}
+
+#define FOR_LANES _Pragma("omp simd") for (int i = 0; i < nb; i++)
+
+/* y, dy: 13 rows of BLOCK lanes (position, velocity world; quaternion; omega body). */
+static void DERIV(const PREP *m, REAL y[13][BLOCK], REAL dy[13][BLOCK], int nb)
+{
+    REAL R[9][BLOCK], vb[3][BLOCK], F[3][BLOCK], M[3][BLOCK], rho[BLOCK], expo[BLOCK], p0[BLOCK];
+    REAL v[3][BLOCK], vn[BLOCK], vc[BLOCK], alpha[BLOCK], xc[BLOCK], cl[BLOCK], cd[BLOCK];
+    const REAL deg = (REAL)57.29577951308232, tiny = (REAL)1e-12;
+
+    FOR_LANES {
+        REAL qw = y[6][i], qx = y[7][i], qy = y[8][i], qz = y[9][i];
+        R[0][i] = 1 - 2 * (qy * qy + qz * qz); R[1][i] = 2 * (qx * qy - qw * qz); R[2][i] = 2 * (qx * qz + qw * qy);
+        R[3][i] = 2 * (qx * qy + qw * qz); R[4][i] = 1 - 2 * (qx * qx + qz * qz); R[5][i] = 2 * (qy * qz - qw * qx);
+        R[6][i] = 2 * (qx * qz - qw * qy); R[7][i] = 2 * (qy * qz + qw * qx); R[8][i] = 1 - 2 * (qx * qx + qy * qy);
+        REAL wx = y[3][i], wy = y[4][i], wz = y[5][i]; /* calm air: v_air = v */
+        vb[0][i] = R[0][i] * wx + R[3][i] * wy + R[6][i] * wz;
+        vb[1][i] = R[1][i] * wx + R[4][i] * wy + R[7][i] * wz;
+        vb[2][i] = R[2][i] * wx + R[5][i] * wy + R[8][i] * wz;
+    }
+    /* Constants in locals: gcc does not if-convert several selects loading from *m (then the loop stays scalar). */
+    REAL ib[JF_ISA_LAYERS], it[JF_ISA_LAYERS], ip[JF_ISA_LAYERS], il[JF_ISA_LAYERS], ig[JF_ISA_LAYERS], ii[JF_ISA_LAYERS];
+    for (int k = 0; k < JF_ISA_LAYERS; k++) {
+        ib[k] = m->isa_base[k]; it[k] = m->isa_t[k]; ip[k] = m->isa_p[k];
+        il[k] = m->isa_lapse[k]; ig[k] = m->isa_g_inv_lapse[k]; ii[k] = m->isa_iso[k];
+    }
+    const REAL earth = m->earth_radius, g_over_r = m->isa_g_over_r, gas = m->isa_gas;
+    const REAL inv_rho_sl = 1 / m->rho_sl, thrust = m->thrust, thrust_lapse = m->thrust_lapse;
+    FOR_LANES {
+        /* ISA: geopotential altitude, layer by comparisons, pressure exponent. */
+        REAL hgt = y[2][i];
+        hgt = hgt < (REAL)-5000 ? (REAL)-5000 : hgt > (REAL)80000 ? (REAL)80000 : hgt;
+        REAL hg = earth * hgt / (earth + hgt);
+        REAL base = ib[0], t0 = it[0], pb = ip[0], lapse = il[0], ginv = ig[0], gm = ii[0];
+#define JF_ISA_LAYER(k)                                    \
+        {                                                  \
+            const int up = hg >= ib[k];                    \
+            base = up ? ib[k] : base;                      \
+            t0 = up ? it[k] : t0;                          \
+            pb = up ? ip[k] : pb;                          \
+            lapse = up ? il[k] : lapse;                    \
+            ginv = up ? ig[k] : ginv;                      \
+            gm = up ? ii[k] : gm;                          \
+        }
+        JF_ISA_LAYER(1) JF_ISA_LAYER(2) JF_ISA_LAYER(3) JF_ISA_LAYER(4) /* JF_ISA_LAYERS = 5 */
+#undef JF_ISA_LAYER
+        REAL dh = hg - base;
+        REAL ratio = 1 + lapse * dh / t0;
+        alpha[i] = ratio > (REAL)1e-6 ? ratio : (REAL)1e-6; /* the log's argument (1 when isothermal) */
+        /* p = p_b exp(a + b log ratio): isothermal a = -g/(R T_b) dh, b = 0; else a = 0, b = -g/(R L). */
+        expo[i] = -g_over_r * gm * dh / t0;
+        xc[i] = ginv;
+        p0[i] = pb;
+        rho[i] = gas * (t0 + lapse * dh); /* R T, for the division below */
+    }
+    FOR_LANES { /* libm (libmvec): pressure, density, thrust lapse */
+        REAL pr = p0[i] * EXP(expo[i] + xc[i] * LOG(alpha[i]));
+        REAL rh = pr / rho[i];
+        rho[i] = rh;
+        REAL sigma = rh * inv_rho_sl;
+        REAL lapse = EXP(thrust_lapse * LOG(sigma > 0 ? sigma : 1));
+        F[0][i] = sigma > 0 ? thrust * lapse : 0;
+    }
+    FOR_LANES { F[1][i] = 0; F[2][i] = 0; M[0][i] = 0; M[1][i] = 0; M[2][i] = 0; }
+
+    for (int e = 0; e < m->n_el; e++) {
+        const REAL rx = m->r[e][0], ry = m->r[e][1], rz = m->r[e][2];
+        const REAL nx = m->n[e][0], ny = m->n[e][1], nz = m->n[e][2];
+        const REAL cx = m->c[e][0], cy = m->c[e][1], cz = m->c[e][2];
+        FOR_LANES {
+            REAL p = y[10][i], q = y[11][i], r = y[12][i];
+            REAL a = vb[0][i] + (q * rz - r * ry), b = vb[1][i] + (r * rx - p * rz), c = vb[2][i] + (p * ry - q * rx);
+            v[0][i] = a; v[1][i] = b; v[2][i] = c;
+            vn[i] = a * nx + b * ny + c * nz;
+            vc[i] = a * cx + b * cy + c * cz;
+        }
+        FOR_LANES { /* libm */
+            alpha[i] = (vn[i] == 0 && vc[i] == 0) ? 0 : ATAN2(-vn[i], vc[i]) * deg;
+        }
+        const int sym = m->symmetric[e], nk = m->nk[e];
+        const REAL lo = m->lo[e], hi = m->hi[e];
+        FOR_LANES {
+            REAL x = sym ? FABS(alpha[i]) : alpha[i];
+            x = x < lo ? lo : x > hi ? hi : x;
+            xc[i] = x;
+            cl[i] = m->cl0[e];
+            cd[i] = m->cd0[e];
+        }
+        for (int k = 0; k < nk - 1; k++) {
+            const REAL xk = m->knot[e][k], sl = m->dcl[e][k], sd = m->dcd[e][k];
+            FOR_LANES {
+                REAL t = xc[i] - xk;
+                t = t > 0 ? t : 0;
+                cl[i] += sl * t;
+                cd[i] += sd * t;
+            }
+        }
+        const REAL cd90 = m->cd90[e], cd0p = m->cd0p[e], inv_blend = m->inv_blend[e], qsa = (REAL)0.5 * m->area[e];
+        const int cliff = m->seed_cliff[e];
+        FOR_LANES {
+            REAL al = alpha[i], x = sym ? FABS(al) : al;
+            REAL lift_c = (sym && al < 0) ? -cl[i] : cl[i], drag_c = cd[i];
+            REAL un = vn[i], uc = vc[i];
+            REAL hyp2 = un * un + uc * uc;
+            REAL ih = hyp2 > 0 ? 1 / SQRT(hyp2) : 0;
+            REAL sa = -un * ih, ca = hyp2 > 0 ? uc * ih : 1;
+            REAL beyond = x - hi > lo - x ? x - hi : lo - x;
+            REAL u = beyond * inv_blend;
+            u = u < 0 ? 0 : u > 1 ? 1 : u;
+            REAL w = u * u * (3 - 2 * u);
+            lift_c = (1 - w) * lift_c + w * (cd90 * sa * ca);
+            drag_c = (1 - w) * drag_c + w * (cd0p + cd90 * sa * sa);
+            if (cliff) {
+                lift_c = beyond > 0 ? 0 : lift_c;
+                drag_c = beyond > 0 ? (REAL)0.5 : drag_c;
+            }
+            REAL a = v[0][i], b = v[1][i], c = v[2][i];
+            REAL v2 = a * a + b * b + c * c;
+            int felt = v2 > tiny;
+            REAL inv_speed = felt ? 1 / SQRT(v2) : 1;
+            REAL dx = -a * inv_speed, dy_ = -b * inv_speed, dz = -c * inv_speed;
+            REAL nd = nx * dx + ny * dy_ + nz * dz;
+            REAL lx = nx - nd * dx, ly = ny - nd * dy_, lz = nz - nd * dz;
+            int has_lift = v2 - un * un > tiny;
+            REAL len2 = lx * lx + ly * ly + lz * lz;
+            REAL il = has_lift ? 1 / SQRT(has_lift ? len2 : 1) : 0;
+            REAL qs = felt ? qsa * rho[i] * v2 : 0;
+            REAL fl = qs * lift_c * il, fd = qs * drag_c;
+            REAL fx = fl * lx + fd * dx, fy = fl * ly + fd * dy_, fz = fl * lz + fd * dz;
+            F[0][i] += fx; F[1][i] += fy; F[2][i] += fz;
+            M[0][i] += ry * fz - rz * fy;
+            M[1][i] += rz * fx - rx * fz;
+            M[2][i] += rx * fy - ry * fx;
+        }
+    }
+
+    const REAL *I = m->inertia, *J = m->inertia_inv;
+    const REAL inv_mass = 1 / m->mass, g = m->gravity;
+    FOR_LANES {
+        REAL fx = F[0][i], fy = F[1][i], fz = F[2][i];
+        dy[0][i] = y[3][i]; dy[1][i] = y[4][i]; dy[2][i] = y[5][i];
+        dy[3][i] = (R[0][i] * fx + R[1][i] * fy + R[2][i] * fz) * inv_mass;
+        dy[4][i] = (R[3][i] * fx + R[4][i] * fy + R[5][i] * fz) * inv_mass;
+        dy[5][i] = (R[6][i] * fx + R[7][i] * fy + R[8][i] * fz) * inv_mass - g;
+        REAL qw = y[6][i], qx = y[7][i], qy = y[8][i], qz = y[9][i];
+        REAL p = y[10][i], q = y[11][i], r = y[12][i];
+        dy[6][i] = (REAL)0.5 * (-qx * p - qy * q - qz * r);
+        dy[7][i] = (REAL)0.5 * (qw * p + qy * r - qz * q);
+        dy[8][i] = (REAL)0.5 * (qw * q + qz * p - qx * r);
+        dy[9][i] = (REAL)0.5 * (qw * r + qx * q - qy * p);
+        REAL hx = I[0] * p + I[1] * q + I[2] * r, hy = I[3] * p + I[4] * q + I[5] * r, hz = I[6] * p + I[7] * q + I[8] * r;
+        REAL mx = M[0][i] - (q * hz - r * hy), my = M[1][i] - (r * hx - p * hz), mz = M[2][i] - (p * hy - q * hx);
+        dy[10][i] = J[0] * mx + J[1] * my + J[2] * mz;
+        dy[11][i] = J[3] * mx + J[4] * my + J[5] * mz;
+        dy[12][i] = J[6] * mx + J[7] * my + J[8] * mz;
+    }
+}
+
+static void STEP_BLOCK(const PREP *m, REAL y[13][BLOCK], int nb, REAL dt, int rk4)
+{
+    REAL k[13][BLOCK];
+    if (!rk4) {
+        DERIV(m, y, k, nb);
+        for (int j = 0; j < 13; j++) FOR_LANES { y[j][i] += dt * k[j][i]; }
+    } else {
+        REAL t[13][BLOCK], acc[13][BLOCK];
+        const REAL h = dt / 2;
+        DERIV(m, y, k, nb);
+        for (int j = 0; j < 13; j++) FOR_LANES { acc[j][i] = k[j][i]; t[j][i] = y[j][i] + h * k[j][i]; }
+        DERIV(m, t, k, nb);
+        for (int j = 0; j < 13; j++) FOR_LANES { acc[j][i] += 2 * k[j][i]; t[j][i] = y[j][i] + h * k[j][i]; }
+        DERIV(m, t, k, nb);
+        for (int j = 0; j < 13; j++) FOR_LANES { acc[j][i] += 2 * k[j][i]; t[j][i] = y[j][i] + dt * k[j][i]; }
+        DERIV(m, t, k, nb);
+        const REAL s = dt / 6;
+        for (int j = 0; j < 13; j++) FOR_LANES { y[j][i] += s * (acc[j][i] + k[j][i]); }
+    }
+    FOR_LANES {
+        REAL qw = y[6][i], qx = y[7][i], qy = y[8][i], qz = y[9][i];
+        REAL inv = 1 / SQRT(qw * qw + qx * qx + qy * qy + qz * qz);
+        y[6][i] = qw * inv; y[7][i] = qx * inv; y[8][i] = qy * inv; y[9][i] = qz * inv;
+    }
+}
+
+/* Advance n lanes (state: 13 rows of n, row-major) by `steps` steps; OpenMP over blocks of lanes. */
+void ROLLOUT(const double *params, const double *controls, REAL *state, long n, long steps, double dt, int rk4)
+{
+    PREP m;
+    PREPARE(params, controls, &m);
+    long nblocks = (n + BLOCK - 1) / BLOCK;
+#pragma omp parallel for schedule(static)
+    for (long b = 0; b < nblocks; b++) {
+        REAL y[13][BLOCK];
+        long i0 = b * BLOCK;
+        int nb = (int)(n - i0 < BLOCK ? n - i0 : BLOCK);
+        for (int j = 0; j < 13; j++)
+            for (int i = 0; i < nb; i++) y[j][i] = state[j * n + i0 + i];
+        for (long s = 0; s < steps; s++) STEP_BLOCK(&m, y, nb, (REAL)dt, rk4);
+        for (int j = 0; j < 13; j++)
+            for (int i = 0; i < nb; i++) state[j * n + i0 + i] = y[j][i];
+    }
+}
+
+#undef PREP
+#undef DERIV
+#undef STEP_BLOCK
+#undef PREPARE
+#undef ROLLOUT
+#undef FOR_LANES

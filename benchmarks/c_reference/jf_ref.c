@@ -1,0 +1,69 @@
+/* Plain-C reference of jaxflight's flight model (see jf_model.h), float32 and float64.
+ *
+ * Built by benchmarks/c_ref.py:  gcc -O3 -march=native -fopenmp -shared -fPIC jf_ref.c -lm
+ * (and optionally with -ffast-math). Called through ctypes:
+ *   jf_rollout_f32(params, controls, state, n, steps, dt, rk4)
+ *   jf_rollout_f64(...)
+ * params (double): [E, K, mass, max_thrust, thrust_lapse, gravity, inertia (9), inertia_inv (9),
+ *   isa_base (5), isa_T (5), isa_p (5), isa_lapse (5), R_air, g0/R_air, earth_radius, rho_SL,
+ *   then per element (E blocks of JF_EL_HEADER + 7K): r (3), incidence, dihedral, area,
+ *   deflection_mix (4), incidence_mix (4), symmetric, seed_cliff, cd90, cd0_plate, blend_deg,
+ *   n_knots, 0 (pad), knots (K), cl rows neutral/down/up (3K), cd rows (3K)] (SI, angles in rad,
+ *   table angles in deg). controls (double): throttle, aileron, elevator, rudder, flap.
+ * state: 13 rows of n lanes: position (3, world), velocity (3, world), quaternion (4), omega (3, body).
+ */
+#include <math.h>
+
+/* glibc (>= 2.35, x86_64) ships vector versions of these in libmvec; its headers declare them
+ * only under -ffast-math (bits/math-vector.h). Declaring them here lets gcc vectorise the loops
+ * that call them in the plain -O3 build too (libmvec's results are within 4 ulp of libm's). */
+#if defined(__x86_64__) && defined(__GLIBC__) && !defined(__FAST_MATH__) && !defined(JF_NO_LIBMVEC)
+#define JF_SIMD __attribute__((__simd__("notinbranch")))
+JF_SIMD float atan2f(float, float);
+JF_SIMD double atan2(double, double);
+JF_SIMD float expf(float);
+JF_SIMD double exp(double);
+JF_SIMD float logf(float);
+JF_SIMD double log(double);
+#endif
+
+#define JF_MAX_EL 16
+#define JF_MAX_K 32
+#define JF_ISA_LAYERS 5
+#define JF_EL_HEADER 21
+#define BLOCK 128
+
+int jf_block(void) { return BLOCK; }
+int jf_fast_math(void)
+{
+#ifdef __FAST_MATH__
+    return 1;
+#else
+    return 0;
+#endif
+}
+
+#define REAL float
+#define SFX f32
+#define ATAN2 atan2f
+#define EXP expf
+#define LOG logf
+#define SQRT sqrtf
+#define FABS fabsf
+#include "jf_model.h"
+#undef REAL
+#undef SFX
+#undef ATAN2
+#undef EXP
+#undef LOG
+#undef SQRT
+#undef FABS
+
+#define REAL double
+#define SFX f64
+#define ATAN2 atan2
+#define EXP exp
+#define LOG log
+#define SQRT sqrt
+#define FABS fabs
+#include "jf_model.h"

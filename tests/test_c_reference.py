@@ -1,0 +1,109 @@
+"""The plain-C reference (benchmarks/c_reference/) against the NumPy reference implementation.
+
+The C code is the native baseline of the benchmark suite and of the CI benchmark gate, so it
+must be the same model: compile it (gcc must be there: no skip), run a few hundred steps on a
+few dozen random lanes with both integrators, and compare the states lane by lane to
+``benchmarks/numpy_reference.py`` (itself checked against jaxflight in float64 by
+tests/test_numpy_reference.py).
+"""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import jaxflight as jf
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+from benchmarks import c_ref  # noqa: E402
+from benchmarks import numpy_reference as ref  # noqa: E402
+
+STEPS = 300
+DT = 0.01
+N = 48
+#: max over lanes and components of |c - numpy| / (|numpy| + 1) after STEPS steps.
+TOL = {"float64": 1e-11,  # both float64; the C code uses libmvec's atan2/exp/log (<= 4 ulp)
+       "float32": 5e-4}  # float32 C against float64 NumPy: 300 steps of float32 rounding
+CONTROLS = [
+    {"throttle": 0.55, "elevator": -0.05},
+    {"throttle": 0.9, "aileron": 0.4, "elevator": -0.6, "rudder": -0.3, "flap": 0.7},
+    {"throttle": 1.4, "aileron": -1.3, "elevator": 1.2, "rudder": 1.5, "flap": -1.2},  # beyond the clip limits
+]
+
+
+def _lanes(seed: int, wide: bool):
+    """Random aircraft: wide = every attitude, 0-30 km (four ISA layers), spin rates, post-stall."""
+    rng = np.random.default_rng(seed)
+    if not wide:
+        return jf.initial_state(altitude=rng.uniform(200.0, 6000.0, N), airspeed=rng.uniform(35.0, 90.0, N),
+                                pitch=0.2 * rng.standard_normal(N), roll=0.4 * rng.standard_normal(N),
+                                heading=rng.uniform(-3.0, 3.0, N))
+    st = jf.initial_state(altitude=rng.uniform(0.0, 30000.0, N), airspeed=rng.uniform(5.0, 120.0, N),
+                          pitch=rng.uniform(-1.5, 1.5, N), roll=rng.uniform(-3.0, 3.0, N),
+                          heading=rng.uniform(-3.0, 3.0, N))
+    omega = rng.standard_normal((N, 3)) * rng.choice([0.0, 0.3, 2.0], size=(N, 1))
+    velocity = np.asarray(st.velocity) + 20.0 * rng.standard_normal((N, 3))  # sideslip, reverse flow
+    return jf.State(st.position, velocity, st.quaternion, omega, st.status)
+
+
+def _numpy_rows(aircraft, state, controls, integrator, steps):
+    y0 = ref.state_from_arrays(state.position, state.velocity, state.quaternion, state.angular_velocity)
+    return np.concatenate(ref.rollout(ref.model_from_aircraft(aircraft), y0, controls, DT, steps, integrator))
+
+
+def _err(c, r):
+    return float(np.max(np.abs(np.asarray(c, np.float64) - r) / (np.abs(r) + 1.0)))
+
+
+def test_gcc_builds_the_reference():
+    lib = c_ref.build("c")
+    assert lib.path.exists() and lib.block > 0 and not lib.fast_math
+
+
+@pytest.mark.parametrize("integrator", ["euler", "rk4"])
+@pytest.mark.parametrize("case", range(len(CONTROLS)))
+def test_c_float64_matches_numpy(integrator, case):
+    aircraft = jf.bourg()
+    state = _lanes(case, wide=True)
+    steps = STEPS if integrator == "euler" else STEPS // 3  # RK4 NumPy is 4x the work
+    expected = _numpy_rows(aircraft, state, CONTROLS[case], integrator, steps)
+    assert np.all(np.isfinite(expected))
+    y = c_ref.state_rows(state, np.float64)
+    c_ref.build("c").rollout(c_ref.pack(aircraft), CONTROLS[case], y, steps, DT, integrator)
+    assert _err(y, expected) < TOL["float64"]
+
+
+@pytest.mark.parametrize("integrator", ["euler", "rk4"])
+def test_c_float32_and_fast_math_match_numpy(integrator):
+    aircraft = jf.bourg()
+    state = _lanes(7, wide=False)
+    expected = _numpy_rows(aircraft, state, CONTROLS[1], integrator, STEPS)
+    for variant, dtype, tol in (("c", np.float32, TOL["float32"]), ("c-fastmath", np.float32, TOL["float32"]),
+                                ("c-fastmath", np.float64, 1e-9)):
+        y = c_ref.state_rows(state, dtype)
+        c_ref.build(variant).rollout(c_ref.pack(aircraft), CONTROLS[1], y, STEPS, DT, integrator)
+        assert _err(y, expected) < tol, (variant, dtype)
+
+
+def test_seed_cliff_variant_and_odd_sizes():
+    """The seed's post-stall cliff, and batch sizes that are not multiples of the C block."""
+    aircraft = jf.bourg("seed")
+    state = _lanes(3, wide=True)
+    for n in (1, 5, 129):
+        sub = jf.State(*(np.asarray(a)[:n] for a in (state.position, state.velocity, state.quaternion,
+                                                       state.angular_velocity, state.status)))
+        expected = _numpy_rows(aircraft, sub, CONTROLS[1], "euler", 100)
+        y = c_ref.state_rows(sub, np.float64)
+        c_ref.build("c").rollout(c_ref.pack(aircraft), CONTROLS[1], y, 100, DT, "euler")
+        assert _err(y, expected) < TOL["float64"], n
+
+
+def test_bad_inputs_are_rejected():
+    lib = c_ref.build("c")
+    with pytest.raises(ValueError, match="integrator"):
+        lib.rollout(c_ref.pack(jf.bourg()), {}, np.zeros((13, 4)), 1, DT, "midpoint")
+    with pytest.raises(ValueError, match="C-contiguous"):
+        lib.rollout(c_ref.pack(jf.bourg()), {}, np.zeros((4, 13)), 1, DT, "euler")
