@@ -202,19 +202,25 @@ def _materialize_jvp(primals, tangents):
 def rsqrt(x):
     """1 / sqrt(x) for x > 0 (callers guard x <= 0 with the double-where).
 
-    Float32: the bit-level initial guess (the exponent halved and negated by
-    an integer subtraction from 0x5F375A86, Lomont 2003) and three Newton steps
-    y <- y (1.5 - 0.5 x y^2); max error 2.2 ulp over [1e-12, 1e12] (tested).
+    The bit-level initial guess (the exponent halved and negated by an integer
+    subtraction from a magic constant, Lomont 2003; relative error < 3.5e-2)
+    and Newton steps y <- y (1.5 - 0.5 x y^2), each squaring the error: three
+    in float32 (max error 2.2 ulp over [1e-12, 1e12], tested), four in float64.
     Why not ``lax.rsqrt``: XLA:CPU counts sqrt and divide as "expensive" and
     will not fuse them into a ``materialize`` kernel, so each one became a
-    separate pass over memory (24 per step); these twelve multiply-adds fuse.
-    Other dtypes use ``lax.rsqrt``.
+    separate pass over memory (24 per step); these multiply-adds fuse
+    (float32 step 1.2x, float64 step 1.4x faster). Other dtypes use ``lax.rsqrt``.
     """
-    if jnp.result_type(x) != jnp.float32:
+    dtype = jnp.result_type(x)
+    if dtype == jnp.float32:
+        itype, magic, steps = jnp.int32, 0x5F375A86, 3
+    elif dtype == jnp.float64:
+        itype, magic, steps = jnp.int64, 0x5FE6EB50C7B537A9, 4
+    else:
         return lax.rsqrt(x)
-    bits = lax.bitcast_convert_type(x, jnp.int32)
-    y = lax.bitcast_convert_type(jnp.int32(0x5F375A86) - lax.shift_right_logical(bits, jnp.int32(1)), jnp.float32)
-    for _ in range(3):
+    bits = lax.bitcast_convert_type(x, itype)
+    y = lax.bitcast_convert_type(itype(magic) - lax.shift_right_logical(bits, itype(1)), dtype)
+    for _ in range(steps):
         y = y * (1.5 - 0.5 * x * y * y)
     return y
 

@@ -87,11 +87,18 @@ def body_loads(aircraft: Aircraft, v_air: m.Vec, omega: m.Vec, controls: Control
         c = m.add(m.scale(cos_t, c0), m.scale(-sin_t, n0))
 
         un, uc, v2 = m.dot(v, n), m.dot(v, c), m.dot(v, v)
-        plane2 = un * un + uc * uc  # squared speed in the element's (chord, normal) plane
-        has_plane = plane2 > _TINY_SPEED2
-        inv_plane = jnp.where(has_plane, m.rsqrt(jnp.where(has_plane, plane2, 1.0)), 0.0)
-        sin_a, cos_a = -un * inv_plane, jnp.where(has_plane, uc * inv_plane, 1.0)
-        alpha = m.unit_angle(sin_a, cos_a, -un, uc) * _RAD2DEG
+        # Direction of the flow in the element's (chord, normal) plane. Below the loads' threshold
+        # the components are scaled up first (2^40), so that the reported angle stays the true
+        # atan2 down to ~1e-30 m/s at the price of a select, not of a second square root.
+        has_plane = un * un + uc * uc > _TINY_SPEED2
+        scale = jnp.where(has_plane, 1.0, 2.0**40)
+        un_s, uc_s = un * scale, uc * scale
+        plane2 = un_s * un_s + uc_s * uc_s
+        nonzero = plane2 > 0.0
+        inv_plane = jnp.where(nonzero, m.rsqrt(jnp.where(nonzero, plane2, 1.0)), 0.0)
+        sin_dir, cos_dir = -un_s * inv_plane, jnp.where(nonzero, uc_s * inv_plane, 1.0)
+        alpha = m.unit_angle(sin_dir, cos_dir, -un, uc) * _RAD2DEG
+        sin_a, cos_a = jnp.where(has_plane, sin_dir, 0.0), jnp.where(has_plane, cos_dir, 1.0)
         alphas.append(alpha)
 
         deflection = sum(aircraft.deflection_mix[e, j] * surfaces[j] for j in range(len(surfaces)))

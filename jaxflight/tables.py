@@ -32,7 +32,7 @@ sign of alpha (negative for alpha < 0, the seed's rule).
 from __future__ import annotations
 
 import dataclasses
-from typing import Sequence
+from collections.abc import Sequence
 
 import jax.numpy as jnp
 import numpy as np
@@ -73,7 +73,7 @@ class CoefficientTable:
     blend_deg: float = 10.0
 
     @staticmethod
-    def constant_drag(name: str, cd: float) -> "CoefficientTable":
+    def constant_drag(name: str, cd: float) -> CoefficientTable:
         """A drag-only element (fuselage, landing gear, pod): C_L = 0, C_D = cd at all angles."""
         alpha = np.array([-180.0, 180.0])
         return CoefficientTable(

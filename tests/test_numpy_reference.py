@@ -12,6 +12,7 @@ import sys
 from pathlib import Path
 
 import jax
+import jax.numpy as jnp
 import numpy as np
 import pytest
 
@@ -70,6 +71,9 @@ def _lane_rel_err(a, b):
     return float(np.max(np.abs(a - b).reshape(len(b), -1).max(-1) / scale))
 
 
+_batched_loads = jax.jit(jax.vmap(jf.loads, in_axes=(None, 0, 0)))
+
+
 @pytest.mark.parametrize("variant", ["default", "seed"])
 def test_loads_match_reference(variant):
     position, velocity, quat, omega, controls = _random_case(1)
@@ -78,7 +82,9 @@ def test_loads_match_reference(variant):
         model = ref.model_from_aircraft(aircraft)
         state = _jf_state(position, velocity, quat, omega)
         ctl = jf.Controls(**controls)
-        out = jax.jit(jax.vmap(jf.loads, in_axes=(None, 0, 0)))(aircraft, state, ctl)
+        # Same static fields for both variants, so that the second one reuses the compiled loads.
+        aircraft = aircraft.replace(name="bourg", element_names=())
+        out = _batched_loads(aircraft, state, ctl)
         out = jax.tree_util.tree_map(np.asarray, out)
     assert out.force.dtype == np.float64
 
@@ -129,3 +135,65 @@ def test_rollout_matches_reference(integrator, per_lane_controls):
     for name, a, b in zip(("position", "velocity", "quaternion", "angular_velocity"), got, y):
         err = _lane_rel_err(a, b.T)
         assert err < ROLLOUT_RTOL, f"{integrator} {name}: relative error {err:.2e}"
+
+
+F32_RTOL = 2e-5  # conftest's float32 tolerance
+
+
+def test_float32_loads_match_reference():
+    """The float32 fast paths (bit-trick rsqrt, polynomial angle) stay at float32 accuracy."""
+    position, velocity, quat, omega, controls = (
+        {k: np.float32(v) for k, v in x.items()} if isinstance(x, dict) else x.astype(np.float32)
+        for x in _random_case(3))
+    out = jax.jit(jax.vmap(jf.loads, in_axes=(None, 0, 0)))(jf.bourg(), _jf_state(position, velocity, quat, omega),
+                                                           jf.Controls(**controls))
+    assert out.force_body.dtype == np.float32
+    with jax.enable_x64(True):
+        model = ref.model_from_aircraft(jf.bourg())
+    pos, vel, q, om = ref.state_from_arrays(position, velocity, quat, omega)
+    v_air_body = np.einsum("jin,jn->in", ref.rotation_matrix(q), vel)
+    ctl = {k: np.asarray(v, np.float64) for k, v in controls.items()}
+    force_b, moment_b, stall, alpha = ref.body_loads(model, v_air_body, om, ctl, ref.isa_density(pos[2]))
+    assert _lane_rel_err(out.force_body, force_b.T) < F32_RTOL
+    assert _lane_rel_err(out.moment, moment_b.T) < F32_RTOL
+    d_alpha = (np.asarray(out.alpha_deg, np.float64) - alpha.T + 180.0) % 360.0 - 180.0
+    assert np.max(np.abs(d_alpha)) < 1e-3
+    assert np.mean(np.asarray(out.stall) == stall) > 0.99  # float32 rounding may flip a lane at the threshold
+
+
+def test_fast_math_kernels():
+    from jaxflight import _math as m
+
+    rng = np.random.default_rng(0)
+    x = np.concatenate([10.0 ** rng.uniform(-12, 12, 200_000), 4.0 ** np.arange(-19, 19)]).astype(np.float32)
+    exact = 1.0 / np.sqrt(x.astype(np.float64))
+    ulp = np.spacing(exact.astype(np.float32)).astype(np.float64)
+    got = np.asarray(jax.jit(m.rsqrt)(x), np.float64)
+    assert np.max(np.abs(got - exact) / ulp) < 3.0
+    with jax.enable_x64(True):
+        x64 = np.concatenate([10.0 ** rng.uniform(-200, 200, 100_000), 4.0 ** np.arange(-100, 100)])
+        got = np.asarray(jax.jit(m.rsqrt)(x64))
+    assert got.dtype == np.float64
+    assert np.max(np.abs(got - 1.0 / np.sqrt(x64)) / np.spacing(1.0 / np.sqrt(x64))) < 4.0
+    t = np.concatenate([rng.uniform(-np.pi, np.pi, 200_000), np.linspace(-np.pi, np.pi, 4097)])
+    s, c = np.sin(t).astype(np.float32), np.cos(t).astype(np.float32)
+    angle = np.asarray(jax.jit(m.unit_angle)(s, c), np.float64)
+    exact = np.arctan2(s.astype(np.float64), c.astype(np.float64))
+    assert np.max(np.abs((angle - exact + np.pi) % (2 * np.pi) - np.pi)) < 5e-7  # about 2 ulp at pi
+    pi32 = float(np.float32(np.pi))
+    assert np.all(np.abs(angle) <= pi32)
+
+
+def test_materialize_is_the_identity_with_gradients():
+    from jaxflight import _math as m
+
+    x = np.array([1.5, -0.0, np.inf, -np.inf, np.nan, 3e-38, -7.25], np.float32)
+    out = jax.jit(lambda a: m.materialize(a, 2.0 * a, a[::-1]))(x)
+    for got, want in zip(out, (x, 2.0 * x, x[::-1])):
+        np.testing.assert_array_equal(np.asarray(got), want)
+        assert np.array_equal(np.signbit(np.asarray(got)), np.signbit(want))
+    f = lambda a: jnp.sum(jnp.stack(m.materialize(a * a, jnp.sin(a))))  # noqa: E731
+    a = jnp.linspace(-1.0, 1.0, 5)
+    np.testing.assert_allclose(jax.grad(f)(a), 2 * a + jnp.cos(a), rtol=1e-6)
+    np.testing.assert_allclose(jax.jvp(f, (a,), (jnp.ones(5),))[1], jnp.sum(2 * a + jnp.cos(a)), rtol=1e-6)
+    np.testing.assert_allclose(jax.vmap(lambda b: m.materialize(b, b + 1.0)[1])(a), a + 1.0)
