@@ -101,7 +101,12 @@ _TIMING_S = 0.2  # target length of one timing [s]
 _REPEATS = 5  # best of: the minimum is robust to other processes on a shared machine
 
 
-def _time_jax_case(n: int, dtype: str, integrator: str, sharded: bool, quick: bool = False):
+def build_jax_case(n: int, dtype: str, integrator: str, sharded: bool):
+    """The compiled timing function of one case: ``(compiled, init, steps, compile_s)``.
+
+    ``compiled(init, np.int32(k))`` runs k rollouts of ``steps`` steps each (a ``lax.fori_loop``
+    with a runtime trip count: one compilation serves every k). Also used by ``python -m benchmarks``.
+    """
     import jax
     import numpy as np
     from jax import lax
@@ -128,10 +133,19 @@ def _time_jax_case(n: int, dtype: str, integrator: str, sharded: bool, quick: bo
             mesh = Mesh(np.array(jax.devices()), ("batch",))
             init = jax.device_put(init, NamedSharding(mesh, PartitionSpec("batch")))
         fn = jax.jit(run)
-        repeats = np.int32(1)
         t0 = time.perf_counter()
-        compiled = fn.lower(init, repeats).compile()
+        compiled = fn.lower(init, np.int32(1)).compile()
         compile_s = time.perf_counter() - t0
+    return compiled, init, steps, compile_s
+
+
+def _time_jax_case(n: int, dtype: str, integrator: str, sharded: bool, quick: bool = False):
+    import jax
+    import numpy as np
+
+    compiled, init, steps, compile_s = build_jax_case(n, dtype, integrator, sharded)
+    repeats = np.int32(1)
+    with jax.enable_x64(dtype == "float64"):
         if quick:
             jax.block_until_ready(compiled(init, repeats))
             return {}

@@ -19,6 +19,7 @@ SUBCOMMANDS = {
     "montecarlo": "jaxflight.cli_montecarlo",
     "trim": "jaxflight.cli_trim",
     "fit": "jaxflight.cli_fit",
+    "train": "jaxflight.cli_train",
     "bench": "jaxflight.cli_bench",
 }
 
