@@ -75,7 +75,8 @@ def main(argv=None) -> int:
     results = {"command": " ".join([sys.executable, *sys.argv]), "machine": {
         "platform": platform.platform(), "processor": platform.processor(), "cpu_count": os.cpu_count(),
         "devices": jax.device_count(), "device_kind": jax.devices()[0].device_kind,
-        "jax": jax.__version__, "xla_flags": os.environ.get("XLA_FLAGS", "")},
+        "jax": jax.__version__, "xla_flags": os.environ.get("XLA_FLAGS", ""),
+        "date": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()), "load_average_start": list(os.getloadavg())},
         "scenario": scn.name, "steps_per_aircraft": steps, "dt": scn.simulation.dt, "scaling": [], "overhead": {}}
 
     # --- scaling with statistics on
@@ -168,6 +169,7 @@ def main(argv=None) -> int:
               f"(spread {100 * results['median_chunk_cost_spread_n_ge_1e5']:.1f} %)")
     out = Path(args.out)
     out.parent.mkdir(parents=True, exist_ok=True)
+    results["machine"]["load_average_end"] = list(os.getloadavg())  # a busy machine makes every number smaller
     out.write_text(json.dumps(results, indent=2))
     print(f"wrote {out}")
     return 0
