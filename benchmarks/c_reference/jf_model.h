@@ -319,7 +319,12 @@ void ROLLOUT(const double *params, const double *controls, REAL *state, long n, 
     PREP m;
     PREPARE(params, controls, &m);
     long nblocks = (n + BLOCK - 1) / BLOCK;
-#pragma omp parallel for schedule(static)
+    /* No more threads than blocks: an idle OpenMP thread spin-waits at the barrier, and on a
+     * machine whose cores are hyperthread siblings that made one-block runs 20x slower. Dynamic
+     * schedule: on a shared machine a descheduled thread's blocks go to the other threads. */
+    int threads = omp_get_max_threads();
+    threads = nblocks < threads ? (int)nblocks : threads;
+#pragma omp parallel for schedule(dynamic, 1) num_threads(threads)
     for (long b = 0; b < nblocks; b++) {
         REAL y[13][BLOCK];
         long i0 = b * BLOCK;

@@ -13,6 +13,7 @@
  * state: 13 rows of n lanes: position (3, world), velocity (3, world), quaternion (4), omega (3, body).
  */
 #include <math.h>
+#include <omp.h>
 
 /* glibc (>= 2.35, x86_64) ships vector versions of these in libmvec; its headers declare them
  * only under -ffast-math (bits/math-vector.h). Declaring them here lets gcc vectorise the loops
