@@ -1,9 +1,19 @@
-"""Shared fixtures: float64 contexts and the seed's aircraft."""
+"""Shared fixtures: float64 contexts and the seed's aircraft; the suite's XLA flags."""
 
-import jax
-import pytest
+import os
 
-import jaxflight as jf
+# Compile with XLA:CPU's classic loop emitters: the suite is dominated by compiling gradient
+# graphs, which this makes 2-3x faster (two gradient tests of test_api: 113 s -> 51 s CPU time).
+# What users run (XLA's defaults) is checked against this in test_default_codegen.py, in a
+# subprocess with the flag removed. Set before jax is imported (XLA reads XLA_FLAGS once).
+CLASSIC_EMITTERS = "--xla_cpu_use_fusion_emitters=false"
+if "xla_cpu_use_fusion_emitters" not in os.environ.get("XLA_FLAGS", ""):
+    os.environ["XLA_FLAGS"] = (os.environ.get("XLA_FLAGS", "") + " " + CLASSIC_EMITTERS).strip()
+
+import jax  # noqa: E402
+import pytest  # noqa: E402
+
+import jaxflight as jf  # noqa: E402
 
 #: Named tolerances per dtype (relative), for comparisons against references.
 RTOL = {"float32": 2e-5, "float64": 1e-10}
