@@ -31,6 +31,19 @@ def configure_cpu() -> None:
         os.environ["XLA_FLAGS"] = (flags + " --xla_cpu_prefer_vector_width=512").strip()
 
 
+def aircraft_from_spec(spec: str, flag: str = "--aircraft"):
+    """The aircraft a CLI flag names: ``bourg``, ``bourg-seed`` or the path of a TOML aircraft file."""
+    import jaxflight as jf
+
+    if spec == "bourg":
+        return jf.bourg()
+    if spec == "bourg-seed":
+        return jf.bourg("seed")
+    if not os.path.exists(spec):
+        raise FileNotFoundError(f"{flag}: no such file {spec!r} (or use 'bourg' / 'bourg-seed')")
+    return jf.load_aircraft(spec)
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="jaxflight", description="Batched, differentiable flight simulation in JAX.")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")

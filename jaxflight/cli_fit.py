@@ -25,6 +25,8 @@ import math
 import time
 from pathlib import Path
 
+from jaxflight.cli import aircraft_from_spec
+
 DEMO_GROUPS = {"wing": ["port aileron", "port flap", "starboard flap", "starboard aileron"],
                "elevator": ["port elevator", "starboard elevator"], "fin": ["fin"]}
 
@@ -62,16 +64,6 @@ def register(subparsers) -> None:
     g.add_argument("--airspeed", type=float, default=45.0, help="trim airspeed [m/s]")
     g.add_argument("--altitude", type=float, default=1000.0, help="trim altitude [m]")
     p.set_defaults(func=run)
-
-
-def _aircraft(spec: str):
-    import jaxflight as jf
-
-    if spec == "bourg":
-        return jf.bourg()
-    if spec == "bourg-seed":
-        return jf.bourg("seed")
-    return jf.load_aircraft(spec)
 
 
 def _groups(spec: str):
@@ -118,7 +110,7 @@ def make_records(args) -> int:
     from .records import save_records
 
     with jax.enable_x64(True):
-        ac = _aircraft(args.aircraft)
+        ac = aircraft_from_spec(args.aircraft)
         truth = demo_truth(ac, args.perturb)
         records, true_ac = synthetic_records(ac, truth, groups=DEMO_GROUPS, airspeed=args.airspeed,
                                              altitude=args.altitude, duration=args.duration, dt=args.dt,
@@ -151,7 +143,7 @@ def run(args) -> int:
     print(f"{len(records)} records, {sum(r.num_samples for r in records)} samples; free: {args.free}")
     t0 = time.perf_counter()
     with jax.enable_x64(True):
-        ac = _aircraft(args.aircraft)
+        ac = aircraft_from_spec(args.aircraft)
         res = fit(ac, records, free=args.free, groups=_groups(args.groups), priors=_priors(args.prior),
                   segment_length=args.segment_length, substeps=args.substeps, integrator=args.integrator,
                   adam_steps=args.adam_steps, adam_lr=args.adam_lr, finisher=args.finisher,

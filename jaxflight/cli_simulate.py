@@ -11,6 +11,8 @@ import math
 import time
 from pathlib import Path
 
+from jaxflight.cli import aircraft_from_spec
+
 
 def register(subparsers) -> None:
     p = subparsers.add_parser("simulate", help="simulate one aircraft or a batch; write npz, CSV and a plot",
@@ -41,16 +43,6 @@ def register(subparsers) -> None:
     p.add_argument("--out", type=Path, default=Path("out/simulate"), help="output directory")
     p.add_argument("--no-plot", action="store_true", help="skip the PNG")
     p.set_defaults(func=run)
-
-
-def _aircraft(spec: str):
-    import jaxflight as jf
-
-    if spec == "bourg":
-        return jf.bourg()
-    if spec == "bourg-seed":
-        return jf.bourg("seed")
-    return jf.load_aircraft(spec)
 
 
 def _validate(args) -> list[float]:
@@ -89,7 +81,7 @@ def run(args) -> int:
     import jaxflight as jf
     from jaxflight.results import trajectory_table, write_csv
 
-    aircraft = _aircraft(args.aircraft)
+    aircraft = aircraft_from_spec(args.aircraft)
     steps = int(round(args.duration / args.dt))
     steps -= steps % args.record_every
     if steps < args.record_every:

@@ -31,6 +31,8 @@ from pathlib import Path
 
 import numpy as np
 
+from jaxflight.cli import aircraft_from_spec
+
 _GRID_FLAGS = {
     "airspeed": ("m/s", "true airspeed"),
     "altitude": ("m", "altitude"),
@@ -119,19 +121,6 @@ def register(subparsers) -> None:
     p.set_defaults(func=run)
 
 
-def _load_aircraft(name: str):
-    import jaxflight as jf
-
-    if name == "bourg":
-        return jf.bourg()
-    if name == "bourg-seed":
-        return jf.bourg("seed")
-    path = Path(name)
-    if not path.exists():
-        raise FileNotFoundError(f"--aircraft: no such file {name!r} (or use 'bourg' / 'bourg-seed')")
-    return jf.load_aircraft(path)
-
-
 def run(args: argparse.Namespace) -> int:
     grids = {
         "airspeed": parse_grid(args.airspeed, "airspeed"),
@@ -170,7 +159,7 @@ def _run(args, grids, axes, turn_name, modes_at, out_dir) -> int:
     lin_mod = importlib.import_module("jaxflight.linearize")
     trim_mod = importlib.import_module("jaxflight.trim")
 
-    aircraft = _load_aircraft(args.aircraft)
+    aircraft = aircraft_from_spec(args.aircraft)
     mesh = np.meshgrid(*axes, indexing="ij")
     alt, gam, turn, flap, speed = (g.ravel() for g in mesh)
     kw = dict(altitude=alt, flight_path_angle=np.radians(gam), flap=flap, method=args.method)

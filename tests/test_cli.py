@@ -29,7 +29,7 @@ def test_simulate_writes_npz_csv_and_png(tmp_path, capsys):
     (["--dt", "0"], "--dt must be"),
     (["--n", "0"], "--n must be"),
     (["--wind", "1,2"], "--wind must be"),
-    (["--aircraft", "/nonexistent/plane.toml"], "No such file"),
+    (["--aircraft", "/nonexistent/plane.toml"], "--aircraft: no such file"),
     (["--altitude", "nan"], "--altitude must be finite"),
 ])
 def test_simulate_bad_flags_give_clear_errors(tmp_path, capsys, flags, message):
