@@ -1,0 +1,374 @@
+"""What every flight environment shares: the lane's physics, turbulence, actions, attitude observations, termination.
+
+``FlightEnv`` is a ``brax.envs.base.Env`` for ONE aircraft (brax's wrappers
+vmap it). Task subclasses (``LevelFlight``, ``WaypointFollow``) add their
+targets, observations and rewards through four hooks (``_sample_task``,
+``_task_observation``, ``_task_reward``, ``autopilot_targets``).
+
+Time: one ``step`` (one action) is ``substeps`` simulator steps of ``dt``
+(default 5 x 0.02 s: control at 10 Hz) with the semi-implicit Euler
+integrator (stable and within 0.1 m of RK4 over a minute of trimmed flight at
+dt = 0.02 s on the seed's plane; explicit Euler is too, but semi-implicit is
+the better energy behaviour for free). Controls are held over the substeps.
+
+Air: ISA atmosphere, a steady wind (speed uniform in [0, ``wind_speed_max``]
+from a uniform direction, drawn at reset) plus MIL-F-8785C Dryden turbulence
+(``jaxflight.wind``: exact discretisation, counter-based noise
+``step_noise(key, k)``), updated every simulator step from the lane's airspeed
+and height. Airspeeds are relative to the local air (what a pitot sees).
+
+Actions: (4,) in [-1, 1] (clipped), deflections about the trim of the seed's
+plane at 55 m/s (``jaxflight.autopilot.AutopilotGains`` feed-forward)::
+
+    throttle = clip(0.0140 + 0.15 a[0], 0, 1)      (the plane has 13 kN for 170 N of drag)
+    aileron  = clip(0.5 a[1], -1, 1)                 (+ rolls right)
+    elevator = clip(0.2886 + 0.5 a[2], -1, 1)        (+ trailing edge down = nose down)
+    rudder   = clip(0.5 a[3], -1, 1)                 (+ yaws right)
+    flap     = 0
+
+``step_controls(state, controls)`` takes ``jaxflight.Controls`` directly (full
+authority); it is how the PID baseline flies the same environment and reward.
+
+Termination (``done`` = 1; ``state.metrics`` counts the reason):
+
+* ``ground``: altitude <= ``ground_altitude`` (ground contact);
+* ``stall_spin``: the stall flag (a main-wing element past its critical
+  angle of attack, ``jaxflight.aero``) while the body rate |omega| exceeds
+  ``spin_rate`` (default 1 rad/s = 57 deg/s), or the stall flag held
+  continuously for ``stall_time_limit`` (default 3 s);
+* ``out_of_box``: |x| or |y| beyond ``box_half_width`` [m] from the start, altitude
+  above ``ceiling``, or a task's own limit (level flight: altitude error > 200 m);
+* ``nonfinite``: the simulator flagged the lane (``State.status`` != 0).
+
+State layout (brax ``State``): ``pipeline_state`` is a ``FlightPipelineState``
+(what evolves within an episode; brax's ``AutoResetWrapper`` restores the
+first one at an episode's end); ``info`` holds what is fixed per lane:
+``aircraft`` (the lane's dispersed ``Aircraft`` pytree), ``wind`` (steady
+wind), ``turbulence_key``, the task's targets, and ``sim_step`` (a step
+counter that is NOT reset, so each episode of a lane sees fresh turbulence).
+Under auto-reset a lane keeps its aircraft and targets from episode to episode
+(brax's convention: the first state is reused); ``reset`` with a new key draws
+new ones.
+"""
+
+from __future__ import annotations
+
+import math
+
+import jax
+import jax.numpy as jnp
+from brax.envs.base import Env
+from brax.envs.base import State as EnvState
+
+from .. import _math as m
+from .. import integrators
+from .. import wind as wind_mod
+from .._pytree import pytree_dataclass
+from ..aircraft import Aircraft
+from ..atmosphere import ISA, STANDARD_GRAVITY
+from ..autopilot import AutopilotGains, AutopilotTargets, flight_angles
+from ..dynamics import derivative, flatten_state, unflatten_state
+from ..io import bourg
+from ..montecarlo.engine import _SCANNED_STAGES, _DiagRate
+from ..montecarlo.scenario import Dispersions
+from ..sim import _guard, _raw_advance
+from ..state import Controls, State, initial_state
+from .randomization import AircraftSampler, default_dispersions
+
+_DEG = math.pi / 180.0
+_TRIM = AutopilotGains()
+#: Trim feed-forward and authority of each action component (throttle, aileron, elevator, rudder).
+ACTION_TRIM = (float(_TRIM.trim_throttle), 0.0, float(_TRIM.trim_elevator), 0.0)
+ACTION_SCALE = (0.15, 0.5, 0.5, 0.5)
+ACTION_SIZE = 4
+#: Size of ``attitude_observation``.
+ATTITUDE_OBS = 8
+
+
+@pytree_dataclass
+class FlightPipelineState:
+    """What evolves in one lane's episode (brax ``pipeline_state``).
+
+    Attributes:
+      flight: ``jaxflight.State`` of the aircraft (world NWU frame, SI).
+      turbulence: ``jaxflight.wind.DrydenState`` (() leaves), normalised filter states.
+      air: (3,) world-frame air velocity at the end of the last substep (steady + turbulence) [m/s].
+      controls: ``Controls`` applied over the last step (the PID's or the policy's).
+      stall_time: () time the stall flag has been set continuously [s].
+      stall: () bool, stall flag at the start of the last simulator step (of the last action).
+      time: () time since reset [s].
+      task: dict of task-specific arrays (e.g. the waypoint index).
+    """
+
+    flight: State
+    turbulence: wind_mod.DrydenState
+    air: jax.Array
+    controls: Controls
+    stall_time: jax.Array
+    stall: jax.Array
+    time: jax.Array
+    task: dict
+
+
+def action_to_controls(action) -> Controls:
+    """(4,) action in [-1, 1] (clipped) -> ``Controls`` (see the module doc for the mapping)."""
+    a = jnp.clip(jnp.asarray(action, jnp.float32), -1.0, 1.0)
+    c = [ACTION_TRIM[i] + ACTION_SCALE[i] * a[..., i] for i in range(ACTION_SIZE)]
+    return Controls(throttle=jnp.clip(c[0], 0.0, 1.0), aileron=jnp.clip(c[1], -1.0, 1.0),
+                    elevator=jnp.clip(c[2], -1.0, 1.0), rudder=jnp.clip(c[3], -1.0, 1.0),
+                    flap=jnp.zeros_like(c[0]))
+
+
+def controls_to_action(controls: Controls):
+    """Inverse of ``action_to_controls`` (not clipped: full-authority controls may map beyond [-1, 1])."""
+    u = (controls.throttle, controls.aileron, controls.elevator, controls.rudder)
+    return jnp.stack([(jnp.asarray(u[i], jnp.float32) - ACTION_TRIM[i]) / ACTION_SCALE[i]
+                      for i in range(ACTION_SIZE)], axis=-1)
+
+
+def quat4(q):
+    """(..., 4) quaternion array -> tuple (w, x, y, z) of (...) arrays."""
+    return (q[..., 0], q[..., 1], q[..., 2], q[..., 3])
+
+
+def air_data(flight: State, air):
+    """Airspeed and flow angles of the CG.
+
+    Args:
+      flight: ``State``; air: (3,) world-frame air velocity [m/s].
+    Returns:
+      (airspeed [m/s], alpha [rad], beta [rad]): alpha positive with the flow
+      from below the nose, beta positive with the flow from the right (aerospace).
+    """
+    v_air = m.add(m.unstack(flight.velocity), m.scale(-1.0, m.unstack(air)))
+    vb = m.quat_rotate_inverse(quat4(flight.quaternion), v_air)
+    speed = m.safe_sqrt(m.dot(vb, vb), 1e-6)
+    alpha = m.fast_atan2(-vb[2], vb[0])
+    beta = m.fast_atan2(-vb[1], m.safe_sqrt(vb[0] * vb[0] + vb[2] * vb[2], 1e-6))
+    return speed, alpha, beta
+
+
+def attitude_observation(flight: State, air):
+    """(8,) attitude block of every observation (aerospace angles and rates).
+
+    index: quantity, frame, unit, scale
+      0: sin(roll), -, -, 1;  1: cos(roll), -, -, 1;  2: sin(pitch), -, -, 1
+      3: p roll rate (+ right wing down), body, rad/s, / 1
+      4: q pitch rate (+ nose up), body, rad/s, / 1
+      5: r yaw rate (+ nose right), body, rad/s, / 1
+      6: angle of attack alpha, body/air, rad, / 0.25
+      7: sideslip beta, body/air, rad, / 0.25
+    """
+    roll, pitch, _ = flight_angles(quat4(flight.quaternion))
+    w = flight.angular_velocity
+    _, alpha, beta = air_data(flight, air)
+    return jnp.stack([jnp.sin(roll), jnp.cos(roll), jnp.sin(pitch), w[0], -w[1], -w[2], alpha / 0.25, beta / 0.25])
+
+
+class FlightEnv(Env):
+    """Base class of the jaxflight brax environments (one aircraft; see the module doc).
+
+    Args:
+      aircraft: nominal ``Aircraft`` (default ``jaxflight.bourg()``).
+      dispersions: ``jaxflight.montecarlo.Dispersions`` drawn per lane at reset
+        (default ``randomization.default_dispersions()``; ``Dispersions()`` for none).
+      dt: simulator step [s]; substeps: simulator steps per action.
+      integrator: "euler", "semi_implicit" or "rk4".
+      turbulence: Dryden severity "light", "moderate", "severe", or None (off).
+      turbulence_scale: multiplies the Dryden intensities.
+      wind_speed_max: steady wind speed drawn uniformly in [0, this] [m/s].
+      ground_altitude, ceiling: [m]; box_half_width: [m] (see termination).
+      spin_rate: [rad/s]; stall_time_limit: [s] (stall-spin termination).
+    """
+
+    def __init__(self, *, aircraft: Aircraft | None = None, dispersions: Dispersions | None = None,
+                 dt: float = 0.02, substeps: int = 5, integrator: str = "semi_implicit",
+                 turbulence: str | None = "light", turbulence_scale: float = 1.0, wind_speed_max: float = 5.0,
+                 ground_altitude: float = 0.0, ceiling: float = 4000.0, box_half_width: float = 5000.0,
+                 spin_rate: float = 1.0, stall_time_limit: float = 3.0):
+        integrators.get(integrator)
+        if not (dt > 0 and math.isfinite(dt)):
+            raise ValueError(f"dt must be a finite step > 0 [s], got {dt}")
+        if int(substeps) < 1:
+            raise ValueError(f"substeps must be >= 1, got {substeps}")
+        if turbulence is not None and turbulence not in wind_mod.SEVERITIES:
+            raise ValueError(f"turbulence {turbulence!r}: use one of {', '.join(wind_mod.SEVERITIES)} or None")
+        self.aircraft = bourg() if aircraft is None else aircraft
+        self.dispersions = default_dispersions() if dispersions is None else dispersions
+        self._sampler = AircraftSampler(self.aircraft, self.dispersions)
+        self.dt, self.substeps, self.integrator = float(dt), int(substeps), integrator
+        self.turbulence, self.turbulence_scale = turbulence, float(turbulence_scale)
+        self.wind_speed_max = float(wind_speed_max)
+        self.ground_altitude, self.ceiling, self.box_half_width = float(ground_altitude), float(ceiling), \
+            float(box_half_width)
+        self.spin_rate, self.stall_time_limit = float(spin_rate), float(stall_time_limit)
+        self.atmosphere = ISA()
+
+    # ------------------------------------------------------------------ brax interface
+
+    @property
+    def action_size(self) -> int:
+        return ACTION_SIZE
+
+    @property
+    def observation_size(self) -> int:
+        return int(self.OBSERVATION_SIZE)
+
+    @property
+    def backend(self) -> str:
+        return "jaxflight"
+
+    @property
+    def control_dt(self) -> float:
+        """Time per action [s]."""
+        return self.dt * self.substeps
+
+    def reset(self, rng: jax.Array) -> EnvState:
+        """A fresh episode: dispersed aircraft, initial state, wind, turbulence and task targets from ``rng``."""
+        k_ac, k_init, k_wind, k_turb, k_task = jax.random.split(rng, 5)
+        aircraft = self._sampler(k_ac)
+        task_info, init = self._sample_task(k_task)
+        kw = jax.random.split(k_wind, 2)
+        speed = self.wind_speed_max * jax.random.uniform(kw[0])
+        steady = wind_mod.steady_wind(speed, jax.random.uniform(kw[1], minval=-math.pi, maxval=math.pi))
+        flight = initial_state(**init)
+        # the initial airspeed and attitude are relative to the local air (steady + turbulence at t = 0)
+        turb0 = wind_mod.DrydenState(*(jnp.zeros(()) for _ in range(5)))
+        air = steady
+        if self.turbulence is not None:
+            turb0 = wind_mod.dryden_stationary(jax.random.normal(k_init, (wind_mod.NOISE_DIM,)))
+            gust = wind_mod.dryden_output(turb0, self._dryden_params(flight.position[2]))
+            air = steady + m.stack(m.quat_rotate(quat4(flight.quaternion), gust))
+        flight = flight.replace(velocity=flight.velocity + air)
+        zero = jnp.zeros((), jnp.float32)
+        pipeline = FlightPipelineState(flight=flight, turbulence=turb0, air=air,
+                                       controls=action_to_controls(jnp.zeros(ACTION_SIZE)), stall_time=zero,
+                                       stall=jnp.zeros((), bool), time=zero, task=self._initial_task_state())
+        info = {"aircraft": aircraft, "wind": steady, "turbulence_key": jax.random.key_data(k_turb)
+                if jnp.issubdtype(k_turb.dtype, jax.dtypes.prng_key) else k_turb,
+                "sim_step": jnp.zeros((), jnp.int32), **task_info}
+        pipeline = self._update_task_state(pipeline, info)
+        obs = self._observation(pipeline, info)
+        metrics = {"reward": zero, **{name: zero for name in self.METRICS}}
+        return EnvState(pipeline, obs, zero, zero, metrics, info)
+
+    def step(self, state: EnvState, action: jax.Array) -> EnvState:
+        """One control step with a (4,) action in [-1, 1]."""
+        return self.step_controls(state, action_to_controls(action))
+
+    def step_controls(self, state: EnvState, controls: Controls) -> EnvState:
+        """One control step with ``Controls`` given directly (clipped to their ranges, flap included)."""
+        c = jax.tree_util.tree_map(lambda x: jnp.asarray(x, jnp.float32), controls)
+        controls = Controls(throttle=jnp.clip(c.throttle, 0.0, 1.0), aileron=jnp.clip(c.aileron, -1.0, 1.0),
+                            elevator=jnp.clip(c.elevator, -1.0, 1.0), rudder=jnp.clip(c.rudder, -1.0, 1.0),
+                            flap=jnp.clip(c.flap, -1.0, 1.0))
+        prev = state.pipeline_state
+        pipeline, info = self._advance(prev, state.info, controls)
+        pipeline = self._update_task_state(pipeline, info)
+        bits = self._termination(pipeline, info)
+        reward, reward_terms = self._task_reward(prev, pipeline, info)
+        done = functools_or(bits.values())
+        obs = self._observation(pipeline, info)
+        metrics = {"reward": reward.astype(jnp.float32), **{k: jnp.asarray(v, jnp.float32) for k, v in reward_terms.items()},
+                   **{k: v.astype(jnp.float32) for k, v in bits.items()}}
+        return state.replace(pipeline_state=pipeline, obs=obs, reward=reward.astype(jnp.float32),
+                             done=done.astype(jnp.float32), metrics=metrics, info=info)
+
+    # ------------------------------------------------------------------ physics
+
+    def _dryden_params(self, altitude):
+        return wind_mod.dryden_parameters(altitude - self.ground_altitude, self.turbulence, self.turbulence_scale)
+
+    def _advance(self, ps: FlightPipelineState, info: dict, controls: Controls):
+        """``substeps`` simulator steps under ``controls``; turbulence updated every step."""
+        aircraft: Aircraft = info["aircraft"]
+        steady = m.unstack(info["wind"])
+        dt = self.dt
+        y0 = flatten_state(ps.flight)
+
+        def substep(carry, j):
+            y, turb, _, _ = carry
+            wind = steady
+            if self.turbulence is not None:
+                v_rel = m.add(y.velocity, m.scale(-1.0, steady))
+                speed = m.safe_sqrt(m.dot(v_rel, v_rel), 0.0)
+                noise = wind_mod.step_noise(info["turbulence_key"], info["sim_step"] + j)
+                turb, gust = wind_mod.dryden_step(turb, noise, dt, speed, self._dryden_params(y.position[2]))
+                wind = m.add(steady, m.quat_rotate(y.quaternion, gust))
+            if self.integrator in _SCANNED_STAGES:  # RK4's stages are a lax.scan: one more evaluation
+                stall = derivative(aircraft, y, controls, self.atmosphere, wind, STANDARD_GRAVITY).stall
+                y = _raw_advance(aircraft, y, controls, dt, wind, self.atmosphere, STANDARD_GRAVITY, self.integrator)
+            else:  # the stall flag of the integrator's own first evaluation (the Monte Carlo engine's trick)
+                rate = _DiagRate(aircraft, controls, self.atmosphere, wind, STANDARD_GRAVITY)
+                y = integrators.get(self.integrator)(rate, y, dt)
+                stall = rate.first.stall
+            return (y, turb, m.stack(wind), stall), None
+
+        carry0 = (y0, ps.turbulence, ps.air, ps.stall)
+        (y, turb, air, stall), _ = jax.lax.scan(substep, carry0, jnp.arange(self.substeps))
+        y, status = _guard(y0, ps.flight.status, y, dt)
+        cdt = self.control_dt
+        ps = ps.replace(flight=unflatten_state(y, status), turbulence=turb, air=air, controls=controls,
+                        stall=stall, stall_time=jnp.where(stall, ps.stall_time + cdt, 0.0), time=ps.time + cdt)
+        info = {**info, "sim_step": info["sim_step"] + self.substeps}
+        return ps, info
+
+    def _termination(self, ps: FlightPipelineState, info: dict) -> dict:
+        """Termination flags (() bool each): ground, stall_spin, out_of_box, nonfinite."""
+        pos = ps.flight.position
+        w = ps.flight.angular_velocity
+        rate = jnp.sqrt(jnp.sum(w * w))
+        out = (jnp.abs(pos[0]) > self.box_half_width) | (jnp.abs(pos[1]) > self.box_half_width) | \
+            (pos[2] > self.ceiling) | self._task_out_of_box(ps, info)
+        return {"ground": pos[2] <= self.ground_altitude,
+                "stall_spin": (ps.stall & (rate > self.spin_rate)) | (ps.stall_time >= self.stall_time_limit),
+                "out_of_box": out,
+                "nonfinite": ps.flight.status != 0}
+
+    def _observation(self, ps: FlightPipelineState, info: dict):
+        task = self._task_observation(ps, info)
+        prev = jnp.clip(controls_to_action(ps.controls), -3.0, 3.0)
+        obs = jnp.concatenate([task, attitude_observation(ps.flight, ps.air), prev])
+        return jnp.clip(jnp.where(jnp.isfinite(obs), obs, 0.0), -10.0, 10.0).astype(jnp.float32)
+
+    # ------------------------------------------------------------------ task hooks
+
+    OBSERVATION_SIZE = 0
+    METRICS: tuple = ()
+
+    def _sample_task(self, key):
+        """(task info dict, ``initial_state`` kwargs) for one episode."""
+        raise NotImplementedError
+
+    def _initial_task_state(self) -> dict:
+        return {}
+
+    def _update_task_state(self, ps: FlightPipelineState, info: dict) -> FlightPipelineState:
+        return ps
+
+    def _task_observation(self, ps: FlightPipelineState, info: dict):
+        raise NotImplementedError
+
+    def _task_reward(self, prev: FlightPipelineState, ps: FlightPipelineState, info: dict):
+        """(reward (), dict of per-step reward terms / errors for ``state.metrics``)."""
+        raise NotImplementedError
+
+    def _task_out_of_box(self, ps: FlightPipelineState, info: dict):
+        return jnp.zeros((), bool)
+
+    def autopilot_targets(self, state: EnvState) -> AutopilotTargets:
+        """What the PID autopilot should hold now (altitude [m], airspeed [m/s], heading [rad])."""
+        raise NotImplementedError
+
+
+def functools_or(flags):
+    """Logical or of an iterable of () bool arrays."""
+    out = jnp.zeros((), bool)
+    for f in flags:
+        out = out | f
+    return out
+
+
+def control_penalty(prev: Controls, new: Controls):
+    """Sum of squared control changes between two steps (normalised control units)."""
+    return sum((getattr(new, f) - getattr(prev, f)) ** 2 for f in ("throttle", "aileron", "elevator", "rudder"))

@@ -1,0 +1,58 @@
+"""Domain randomisation: one dispersed ``Aircraft`` per environment lane, drawn at reset.
+
+The dispersions are the Monte Carlo ones (``jaxflight.montecarlo.Dispersions``:
+mass / inertia scale, CG shift, thrust scale, per-element lift/drag table scale
+and offset, incidence), applied by the same code
+(``jaxflight.montecarlo.engine.LaneModel.lane_aircraft``), so an environment
+lane flies exactly the aircraft a Monte Carlo lane with the same draws would.
+The result is an ordinary ``Aircraft`` pytree (arrays as leaves), carried in
+the environment state (``state.info["aircraft"]``) and vmapped like any other
+leaf: there is no per-lane Python object and nothing is swapped on the env.
+"""
+
+from __future__ import annotations
+
+import jax
+
+from ..aircraft import Aircraft
+from ..montecarlo.engine import LaneModel
+from ..montecarlo.scenario import Dispersions, Dist, ElementDispersion, Scenario
+
+MAIN_WING = ("port aileron", "port flap", "starboard flap", "starboard aileron")
+
+
+def default_dispersions() -> Dispersions:
+    """The dispersions of the shipped Monte Carlo scenario (jaxflight/data/default_scenario.toml).
+
+    mass x N(1, 0.04) in [0.85, 1.15], inertia x N(1, 0.05) in [0.8, 1.2], CG shift
+    x N(0, 0.03 m), z N(0, 0.02 m), thrust x N(1, 0.03) in [0.9, 1.1], main-wing C_L
+    x N(1, 0.03) and C_D x N(1, 0.10) in [0.5, 1.5] (shared over the wing), incidence of
+    each main-wing panel + N(0, 0.1 deg).
+    """
+    n = Dist.normal
+    return Dispersions(
+        mass_scale=n(1.0, 0.04, 0.85, 1.15), inertia_scale=n(1.0, 0.05, 0.8, 1.2),
+        cg_shift_x=n(0.0, 0.03), cg_shift_z=n(0.0, 0.02), thrust_scale=n(1.0, 0.03, 0.9, 1.1),
+        elements=(ElementDispersion(elements=MAIN_WING, cl_scale=n(1.0, 0.03), cd_scale=n(1.0, 0.10, 0.5, 1.5),
+                                    shared=True),
+                  ElementDispersion(elements=MAIN_WING, incidence_deg=n(0.0, 0.1), shared=False)))
+
+
+class AircraftSampler:
+    """Draws dispersed aircraft (host-side configuration, pure traced sampling).
+
+    Args:
+      aircraft: the nominal ``Aircraft``.
+      dispersions: a ``jaxflight.montecarlo.Dispersions`` (``Dispersions()`` = none).
+    """
+
+    def __init__(self, aircraft: Aircraft, dispersions: Dispersions):
+        self.aircraft = aircraft
+        self.dispersions = dispersions
+        self._model = LaneModel(Scenario(dispersions=dispersions).validate("<env dispersions>"), aircraft=aircraft)
+
+    def __call__(self, key: jax.Array) -> Aircraft:
+        """One dispersed aircraft for ``key`` (a PRNG key); vmap over keys for a batch."""
+        model = self._model
+        lane_params, _ = model.init(key, 0)
+        return model.lane_aircraft(model.params(lane_params))
