@@ -7,9 +7,9 @@ targets, observations and rewards through four hooks (``_sample_task``,
 
 Time: one ``step`` (one action) is ``substeps`` simulator steps of ``dt``
 (default 5 x 0.02 s: control at 10 Hz) with the semi-implicit Euler
-integrator (stable and within 0.1 m of RK4 over a minute of trimmed flight at
-dt = 0.02 s on the seed's plane; explicit Euler is too, but semi-implicit is
-the better energy behaviour for free). Controls are held over the substeps.
+integrator (measured: over 60 s of trimmed flight of the seed's plane, Euler,
+semi-implicit Euler and RK4 at dt = 0.01, 0.02 and 0.05 s all stay within
+0.2 m of the start altitude and agree to 0.1 m). Controls are held over the substeps.
 
 Air: ISA atmosphere, a steady wind (speed uniform in [0, ``wind_speed_max``]
 from a uniform direction, drawn at reset) plus MIL-F-8785C Dryden turbulence
