@@ -50,16 +50,27 @@ def compiler() -> str:
     return cc
 
 
+def _libmvec_flags() -> list:
+    """glibc's libmvec has atan2/exp/log vector variants from 2.35 on (x86_64); older: scalar libm calls."""
+    try:
+        name, version = os.confstr("CS_GNU_LIBC_VERSION").split()
+        ok = name == "glibc" and tuple(int(x) for x in version.split(".")[:2]) >= (2, 35)
+    except (ValueError, OSError, AttributeError):
+        ok = False
+    return [] if ok and os.uname().machine == "x86_64" else ["-DJF_NO_LIBMVEC"]
+
+
 def compile_c(source: str, extra_flags=(), shared: bool = True, name: str | None = None) -> Path:
     """Compile ``c_reference/<source>`` (cached by source text and flags); returns the output path."""
     cc = compiler()
-    flags = BASE_FLAGS + list(extra_flags) + (["-shared", "-fPIC"] if shared else [])
+    flags = BASE_FLAGS + list(extra_flags) + (["-shared", "-fPIC"] if shared else []) + _libmvec_flags()
     text = "".join((SRC / f).read_text() for f in sorted(os.listdir(SRC)) if f.endswith((".c", ".h")))
     key = hashlib.sha256((text + " ".join([cc] + flags)).encode()).hexdigest()[:16]
     out = _cache_dir() / f"{name or Path(source).stem}-{key}{'.so' if shared else ''}"
     if not out.exists():
         tmp = out.with_name(out.name + f".{os.getpid()}.tmp")
-        cmd = [cc, *flags, "-o", str(tmp), str(SRC / source), "-lmvec", "-lm"]
+        libs = ["-lm"] if "-DJF_NO_LIBMVEC" in flags else ["-lmvec", "-lm"]
+        cmd = [cc, *flags, "-o", str(tmp), str(SRC / source), *libs]
         proc = subprocess.run(cmd, capture_output=True, text=True)
         if proc.returncode:
             raise RuntimeError(f"compiling the C reference failed: {' '.join(cmd)}\n{proc.stdout}{proc.stderr}")

@@ -1,7 +1,7 @@
 """The suite's GPU run: jaxflight only, float32, N up to 1.6e7 (``benchmarks/gpu.sh``).
 
     bash benchmarks/gpu.sh                          # on a GPU machine: < 5 minutes, nothing installed
-    JAX_PLATFORMS=cpu bash benchmarks/gpu.sh --smoke  # the same code path on a CPU, tiny sizes (~1 min)
+    JAX_PLATFORMS=cpu bash benchmarks/gpu.sh --smoke  # the same code path on a CPU, tiny sizes (~20 s)
 
 Needs only the repository and a working JAX (gpu.sh puts the checkout on PYTHONPATH; no pip, no
 compiler, no JSBSim). Measures aircraft-steps/s of ``jit(vmap(rollout))`` (step_throughput.py's
@@ -57,7 +57,7 @@ def _write(path: Path, doc: dict) -> None:
     os.replace(tmp, path)
 
 
-def step_rows(ns, integrators, doc: dict, out: Path, deadline: float) -> None:
+def step_rows(ns, integrators, doc: dict, out: Path, deadline: float, target_s: float = 0.3, repeats: int = 5) -> None:
     from . import suite
 
     for integ in integrators:
@@ -67,9 +67,9 @@ def step_rows(ns, integrators, doc: dict, out: Path, deadline: float) -> None:
                 continue
             try:
                 call, work, info, finish = suite.jax_step_runner(n, "float32", integ)
-                r = timing.best_rate(call, work, target_s=0.3, repeats=5)
+                r = timing.best_rate(call, work, target_s=target_s, repeats=repeats)
                 row = dict(impl="jaxflight", dtype="float32", integrator=integ, N=n, steps_per_s=r["rate"],
-                           calls=r["calls"], seconds=r["seconds"], peak_device_bytes=_peak_memory(),
+                           calls=r["calls"], seconds=r["seconds"], peak_device_bytes_so_far=_peak_memory(),
                            state_bytes_per_aircraft=suite.state_bytes_per_aircraft("float32"), **info, **finish())
             except Exception as err:  # noqa: BLE001 - out of memory at the largest N, say
                 row = dict(impl="jaxflight", dtype="float32", integrator=integ, N=n,
@@ -87,7 +87,9 @@ def main(argv=None) -> int:
     ap.add_argument("--budget", type=float, default=270.0, help="seconds for the whole run (default 270)")
     ap.add_argument("--out", type=Path, help="results JSON (default benchmarks/results/gpu-<device>-<date>.json; "
                                              "with --smoke a temp file)")
-    ap.add_argument("--no-gradient", action="store_true")
+    ap.add_argument("--no-gradient", action="store_true", help="skip the gradient section")
+    ap.add_argument("--gradient", action="store_true", help="with --smoke: run the gradient section too (XLA:CPU "
+                                                            "takes minutes to compile it)")
     ap.add_argument("--gradient-only", type=int, metavar="N", help=argparse.SUPPRESS)
     ap.add_argument("--gradient-steps", type=int, default=1000, help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
@@ -97,7 +99,7 @@ def main(argv=None) -> int:
 
         rows = suite.gradient_section(args.gradient_only, steps=args.gradient_steps, repeats=2)
         for r in rows:
-            r["peak_device_bytes"] = _peak_memory()
+            r["peak_device_bytes_so_far"] = _peak_memory()
         print("GRADIENT " + json.dumps(rows), flush=True)
         return 0
 
@@ -117,11 +119,16 @@ def main(argv=None) -> int:
         print("warning: running on CPU (JAX found no GPU); use --smoke for a quick check", flush=True)
     deadline = t0 + args.budget
     ns = SMOKE_N if args.smoke else FULL_N
-    step_rows(ns, ["euler"], doc, out, deadline - 60)
-    step_rows(ns[:4] if not args.smoke else ns, ["rk4"], doc, out, deadline - 60)
+    step_rows(ns, ["euler"], doc, out, deadline - 60, *((0.05, 2) if args.smoke else (0.3, 5)))
+    step_rows(ns[:1] if args.smoke else ns[:4], ["rk4"], doc, out, deadline - 60, *((0.05, 2) if args.smoke else (0.3, 5)))
 
-    if not args.no_gradient:
-        n_grad, steps = (64, 20) if args.smoke else (65536, 1000)
+    gradient = not args.no_gradient and (args.gradient or not args.smoke)
+    if args.smoke and not gradient:
+        doc["skipped"].append("gradient: --smoke skips it unless --gradient (minutes of XLA:CPU compile)")
+    if gradient:
+        # Without checkpointing the backward pass keeps every step's residuals: about 2.4 MB per
+        # aircraft over 1000 steps (XLA:CPU's temp size), so 8192 aircraft need about 19 GB.
+        n_grad, steps = (64, 20) if args.smoke else (8192, 1000)
         left = deadline - time.time()
         if left < 30:
             doc["skipped"].append("gradient: time budget")
@@ -151,4 +158,4 @@ def main(argv=None) -> int:
         print(f"  skipped: {s}")
     print(f"{info['wall_s']:.0f} s -> {out}")
     bad = [r for r in doc["results"]["step"] if "error" in r]
-    return 1 if args.smoke and (bad or not doc["results"]["gradient"]) else 0
+    return 1 if bad or (gradient and not doc["results"]["gradient"]) or not doc["results"]["step"] else 0

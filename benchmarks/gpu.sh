@@ -4,7 +4,7 @@
 # repository and the machine's JAX (nothing is installed). Results: benchmarks/results/gpu-*.json.
 #
 #   bash benchmarks/gpu.sh                            # on the GPU machine
-#   JAX_PLATFORMS=cpu bash benchmarks/gpu.sh --smoke  # check the code path anywhere (tiny sizes)
+#   JAX_PLATFORMS=cpu bash benchmarks/gpu.sh --smoke  # check the code path anywhere (tiny sizes, no gradient)
 set -euo pipefail
 cd "$(dirname "$0")/.."
 export PYTHONPATH="$PWD${PYTHONPATH:+:$PYTHONPATH}"

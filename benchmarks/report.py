@@ -122,6 +122,9 @@ def other_table(doc: dict) -> str:
         lines.append(f"| peak RSS of the whole suite process (all implementations, N up to 1e6) | "
                      f"{mem['peak_rss_bytes_process'] / 2**20:.0f} MiB |")
     for g in res.get("gradient", []):
+        if "error" in g:
+            lines.append(f"| {g['mode']} through {g['steps']} steps, N = {g['N']} | {g['error']} |")
+            continue
         lines.append(f"| {g['mode']} through {g['steps']} steps, N = {g['N']}, float32 Euler | "
                      f"{_fmt(g['steps_per_s'] / 1e6)} M aircraft-steps/s; XLA temp "
                      f"{g['xla_memory_bytes'].get('temp', 0) / 2**20:.1f} MiB "

@@ -263,17 +263,22 @@ def gradient_section(n: int, steps: int = 1000, repeats: int = 3) -> list:
     for name, fn in (("forward", lambda v: final_altitude(v, False)),
                      ("grad", jax.grad(lambda v: final_altitude(v, False))),
                      ("grad+checkpoint", jax.grad(lambda v: final_altitude(v, True)))):
-        t0 = time.perf_counter()
-        compiled = jax.jit(fn).lower(init.velocity).compile()
-        compile_s = time.perf_counter() - t0
-        box = {}
+        try:
+            t0 = time.perf_counter()
+            compiled = jax.jit(fn).lower(init.velocity).compile()
+            compile_s = time.perf_counter() - t0
+            box = {}
 
-        def call(k, compiled=compiled, box=box):
-            for _ in range(k):
-                box["g"] = compiled(init.velocity)
-            jax.block_until_ready(box["g"])
+            def call(k, compiled=compiled, box=box):
+                for _ in range(k):
+                    box["g"] = compiled(init.velocity)
+                jax.block_until_ready(box["g"])
 
-        r = timing.best_rate(call, n * steps, target_s=0.5, repeats=repeats)
+            r = timing.best_rate(call, n * steps, target_s=0.5, repeats=repeats)
+        except Exception as err:  # noqa: BLE001 - out of memory, say: report and go on
+            rows.append(dict(mode=name, N=n, steps=steps, error=f"{type(err).__name__}: {str(err)[:300]}"))
+            print(f"    {name:16s} N={n}: {rows[-1]['error']}", flush=True)
+            continue
         mem = _memory_analysis(compiled)
         rows.append(dict(mode=name, N=n, steps=steps, dtype="float32", integrator="euler",
                          steps_per_s=r["rate"], seconds_per_eval=r["seconds"] / r["calls"],

@@ -66,6 +66,18 @@ def test_committed_baseline_is_a_ratio_for_the_gate_case():
     assert doc["ratio"] == pytest.approx(doc["jaxflight_steps_per_s"] / doc["c_steps_per_s"])
 
 
+def test_readme_block_is_generated_from_the_committed_results():
+    path = report.readme_results_file()
+    assert path is not None, "README.md has no generated benchmark block"
+    doc = json.loads(path.read_text())
+    png = path.with_suffix(".png")
+    assert png.exists(), f"{png} (the README's plot) is not there"
+    rel = lambda p: p.resolve().relative_to(REPO).as_posix()  # noqa: E731
+    block = report.readme_block(doc, rel(path), rel(png))
+    assert block in (REPO / "README.md").read_text(), \
+        f"README's benchmark block is stale: run python -m benchmarks report {rel(path)} --readme"
+
+
 def test_report_tables_from_a_synthetic_result(tmp_path):
     rows = [dict(impl=i, dtype="float32", integrator="euler", N=n, steps_per_s=r * n) for i, r in
             (("jaxflight", 2e3), ("c", 1e3)) for n in (1, 16384)]
@@ -93,3 +105,21 @@ def test_flop_count_and_state_size():
     assert f["elements_with_area"] == 8 and 1000 < f["flops"] < 2000  # the fuselage has a drag area
     assert suite.flops_per_step("rk4")["flops"] > 4 * f["flops"] - 200
     assert suite.state_bytes_per_aircraft("float32") == 56
+
+
+def test_gpu_script_smoke_on_cpu(tmp_path):
+    """benchmarks/gpu.sh end to end on the CPU at tiny sizes (the GPU run itself needs a GPU)."""
+    import os
+    import subprocess
+
+    out = tmp_path / "gpu.json"
+    env = dict(os.environ, JAX_PLATFORMS="cpu")
+    env.pop("XLA_FLAGS", None)
+    proc = subprocess.run(["bash", str(REPO / "benchmarks" / "gpu.sh"), "--smoke", "--out", str(out)],
+                          capture_output=True, text=True, env=env, timeout=300, check=False)
+    assert proc.returncode == 0, proc.stdout[-2000:] + proc.stderr[-2000:]
+    doc = json.loads(out.read_text())
+    rows = doc["results"]["step"]
+    assert {(r["integrator"], r["N"]) for r in rows} == {("euler", 1024), ("euler", 4096), ("rk4", 1024)}
+    assert all(r["steps_per_s"] > 0 and r["healthy_fraction"] == 1.0 for r in rows)
+    assert doc["machine"]["platform"] == "cpu" and doc["machine"]["command"].endswith("--smoke")
