@@ -119,9 +119,15 @@ def main(args: argparse.Namespace) -> int:
     ev_policy = evaluate(env, policy_controller(policy), key, n=n, steps=steps, record=not args.no_plot)
     ev_pid = evaluate(env, pid_controller(env), key, n=n, steps=steps, record=not args.no_plot)
     s_pol, s_pid = ev_policy.summary(), ev_pid.summary()
+    import numpy as np
+
+    diff = np.asarray(ev_policy.returns) - np.asarray(ev_pid.returns)  # same episodes: a paired comparison
+    paired = {"return_difference_mean": float(diff.mean()),
+              "return_difference_se": float(diff.std(ddof=1) / np.sqrt(n)) if n > 1 else float("nan"),
+              "fraction_policy_better": float((diff > 0).mean())}
     summary = {"env": env_name, "command": _command(args), "timesteps": args.timesteps, "train_wall_time_s": result.wall_time,
                "eval_episodes": n, "eval_steps": steps, "policy": s_pol, "pid": s_pid,
-               "policy_beats_pid": s_pol["return_mean"] > s_pid["return_mean"],
+               "policy_beats_pid": s_pol["return_mean"] > s_pid["return_mean"], "paired": paired,
                "history": [(s, m.get("eval/episode_reward")) for s, m in result.history],
                "config": result.config}
     (out / "summary.json").write_text(json.dumps(summary, indent=2, default=float))
@@ -129,6 +135,9 @@ def main(args: argparse.Namespace) -> int:
     for name, s in (("PPO policy", s_pol), ("PID autopilot", s_pid)):
         print(f"  {name:14s} return {s['return_mean']:8.2f} +- {s['return_std']:6.2f}   "
               f"length {s['length_mean']:6.1f}   terminated {100 * s['terminated']:5.1f} %")
+    print(f"  per episode: policy - PID = {paired['return_difference_mean']:.2f} +- "
+          f"{paired['return_difference_se']:.2f} (standard error); policy better in "
+          f"{100 * paired['fraction_policy_better']:.0f} % of the episodes")
     written = [policy_path, out / "summary.json"]
     if not args.no_plot:
         from .envs.plots import plot_comparison

@@ -171,6 +171,7 @@ def test_ppo_trains_end_to_end_via_cli_and_policy_round_trips(tmp_path, capsys):
     summary = json.loads((out / "summary.json").read_text())
     assert summary["timesteps"] == 600 and np.isfinite(summary["policy"]["return_mean"])
     assert summary["command"].startswith("jaxflight train")
+    assert 0.0 <= summary["paired"]["fraction_policy_better"] <= 1.0
     assert (out / "rollout.png").stat().st_size > 10_000
     # the saved policy loads without pickle and acts like the trained one
     from jaxflight.envs import training
