@@ -154,10 +154,11 @@ def test_waypoint_pid_captures_waypoints():
     assert np.mean(np.asarray(ev.reasons["ground"])) == 0.0
 
 
-def test_envs_error_message_names_the_rl_extra():
-    with open(E.__file__) as f:
-        src = f.read()
-    assert 'pip install -e \\".[rl]\\"' in src
+def test_missing_brax_gives_an_install_hint():
+    code = ("import sys; sys.modules['brax'] = None; sys.modules['brax.envs'] = None\n"
+            "try:\n    import jaxflight.envs\nexcept ImportError as e:\n    print(e)")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
+    assert 'pip install -e ".[rl]"' in out
 
 
 def test_ppo_trains_end_to_end_via_cli_and_policy_round_trips(tmp_path, capsys):

@@ -267,7 +267,7 @@ class FlightEnv(Env):
         pipeline = self._update_task_state(pipeline, info)
         bits = self._termination(pipeline, info)
         reward, reward_terms = self._task_reward(prev, pipeline, info)
-        done = functools_or(bits.values())
+        done = any_flag(bits.values())
         obs = self._observation(pipeline, info)
         metrics = {"reward": reward.astype(jnp.float32), **{k: jnp.asarray(v, jnp.float32) for k, v in reward_terms.items()},
                    **{k: v.astype(jnp.float32) for k, v in bits.items()}}
@@ -329,6 +329,7 @@ class FlightEnv(Env):
         task = self._task_observation(ps, info)
         prev = jnp.clip(controls_to_action(ps.controls), -3.0, 3.0)
         obs = jnp.concatenate([task, attitude_observation(ps.flight, ps.air), prev])
+        # clipped to [-10, 10]; a non-finite entry (only on a lane the simulator already flagged) reads 0
         return jnp.clip(jnp.where(jnp.isfinite(obs), obs, 0.0), -10.0, 10.0).astype(jnp.float32)
 
     # ------------------------------------------------------------------ task hooks
@@ -361,7 +362,7 @@ class FlightEnv(Env):
         raise NotImplementedError
 
 
-def functools_or(flags):
+def any_flag(flags):
     """Logical or of an iterable of () bool arrays."""
     out = jnp.zeros((), bool)
     for f in flags:
