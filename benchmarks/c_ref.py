@@ -151,7 +151,7 @@ def state_rows(state, dtype=np.float64) -> np.ndarray:
                                                 np.asarray(state.angular_velocity, np.float64).T]), dtype=dtype)
 
 
-def peak_flops(seconds: float = 0.3) -> dict:
+def peak_flops(seconds: float = 0.15) -> dict:
     """This CPU's measured FMA peak [FLOP/s] (float32, float64), all OpenMP threads: ``c_reference/peak.c``."""
     exe = compile_c("peak.c", shared=False, name="peak")
     out = subprocess.run([str(exe), str(seconds)], capture_output=True, text=True, check=True).stdout

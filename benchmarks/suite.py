@@ -71,6 +71,10 @@ def _cases(quick: bool):
             if n > (16384 if quick else 1_000_000) or (quick and integ == "rk4" and n > 256):
                 continue
             out.append(("numpy", "float64", integ, n))
+    # Interleave: every implementation of one (dtype, integrator, N) is timed back to back, so that
+    # the load other processes put on a shared machine is about the same for the rows compared.
+    kind = {k: i for i, k in enumerate(KINDS)}
+    out.sort(key=lambda c: (kind[(c[1], c[2])], c[3], IMPLS.index(c[0])))
     for n in ((1, 16) if quick else (1, 16, 256)):
         out.append(("jsbsim", "float64", "jsbsim", n))
     return out

@@ -1,6 +1,6 @@
 """``jaxflight train``: train a flight controller with brax's PPO, compare it with the PID autopilot.
 
-    jaxflight train [--env level_flight] --timesteps 3000000 --out DIR
+    jaxflight train [--env level_flight] [--timesteps 20000000] [--out DIR]
 
 Trains on the brax environment (``jaxflight.envs``, needs ``pip install -e
 ".[rl]"``), printing progress (environment steps, mean evaluation return,
@@ -28,7 +28,8 @@ def register(subparsers) -> None:
     p = subparsers.add_parser("train", help="train a flight controller with PPO (brax) and compare it with the PID",
                               description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--env", choices=sorted(ENV_NAMES), default="level_flight", help="task (default level_flight)")
-    p.add_argument("--timesteps", type=int, default=3_000_000, help="environment steps to train (default 3e6)")
+    p.add_argument("--timesteps", type=int, default=20_000_000,
+                   help="environment steps to train (default 2e7: about 7 min on 2 CPU cores)")
     p.add_argument("--num-envs", type=int, default=256, help="parallel environments (default 256)")
     p.add_argument("--episode-length", type=int, default=300, help="control steps per episode (10 Hz; default 300)")
     p.add_argument("--batch-size", type=int, default=None, help="PPO minibatch size in unrolls (default num-envs)")
@@ -36,6 +37,8 @@ def register(subparsers) -> None:
     p.add_argument("--unroll-length", type=int, default=20, help="PPO unroll length (default 20)")
     p.add_argument("--hidden", default="64,64", help="hidden layer sizes of both networks (default 64,64)")
     p.add_argument("--learning-rate", type=float, default=3e-4, help="Adam learning rate (default 3e-4)")
+    p.add_argument("--discounting", type=float, default=0.99, help="PPO discount per 0.1 s step (default 0.99)")
+    p.add_argument("--entropy-cost", type=float, default=1e-3, help="PPO entropy bonus (default 1e-3)")
     p.add_argument("--num-evals", type=int, default=6, help="progress evaluations during training (default 6)")
     p.add_argument("--no-train-evals", action="store_true",
                    help="skip brax's evaluations during training (progress then shows training steps only)")
@@ -80,6 +83,8 @@ def _command(args) -> str:
 
 def main(args: argparse.Namespace) -> int:
     _check(args)
+    if not 0.0 < args.discounting <= 1.0:
+        raise ValueError(f"--discounting must be in (0, 1], got {args.discounting}")
     hidden = _hidden(args.hidden)
     try:
         import jax
@@ -107,6 +112,7 @@ def main(args: argparse.Namespace) -> int:
                             num_envs=args.num_envs, batch_size=args.batch_size or args.num_envs,
                             num_minibatches=args.num_minibatches, unroll_length=args.unroll_length,
                             episode_length=args.episode_length, learning_rate=args.learning_rate,
+                            discounting=args.discounting, entropy_cost=args.entropy_cost,
                             run_evals=not args.no_train_evals)
     policy_path = training.save_policy(out / "policy.npz", result)
     print(f"trained in {result.wall_time:.1f} s; policy written to {policy_path}", flush=True)

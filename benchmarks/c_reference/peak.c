@@ -1,7 +1,8 @@
 /* Measured floating-point peak of this CPU: independent FMA chains on 512-bit vectors, all OpenMP threads.
  *
  * Each thread runs NACC independent accumulators acc = acc * a + b (one FMA, 2 FLOPs per lane),
- * enough to cover the FMA latency on two ports. Printed: f32=<FLOP/s> f64=<FLOP/s> threads=<n>.
+ * enough to cover the FMA latency on two ports; best of 3 alternating rounds of best-of-5 timings.
+ * Printed: f32=<FLOP/s> f64=<FLOP/s> threads=<n>.
  * Built by benchmarks/c_ref.py with gcc -O3 -march=native -fopenmp (FMA contraction is gcc's default).
  */
 #include <omp.h>
@@ -61,8 +62,12 @@ int main(int argc, char **argv)
 {
     double seconds = argc > 1 ? atof(argv[1]) : 0.3, sink = 0;
     int threads = omp_get_max_threads();
-    double f32 = rate(run_f32, 16, seconds, threads, &sink);
-    double f64 = rate(run_f64, 8, seconds, threads, &sink);
+    double f32 = 0, f64 = 0;
+    for (int round = 0; round < 3; round++) { /* alternate: a burst of foreign load hits both alike */
+        double a = rate(run_f32, 16, seconds, threads, &sink), b = rate(run_f64, 8, seconds, threads, &sink);
+        f32 = a > f32 ? a : f32;
+        f64 = b > f64 ? b : f64;
+    }
     printf("f32=%.6g f64=%.6g threads=%d\n", f32, f64, threads);
     if (sink == 12345.678) puts("");
     return 0;

@@ -32,7 +32,7 @@ from brax.training.agents.ppo import train as ppo
 
 #: PPO settings used by ``jaxflight train`` (CPU-sized: small networks, 10 Hz control).
 DEFAULTS = {"num_envs": 256, "episode_length": 300, "unroll_length": 20, "batch_size": 256, "num_minibatches": 8,
-            "num_updates_per_batch": 4, "discounting": 0.98, "learning_rate": 3e-4, "entropy_cost": 1e-3,
+            "num_updates_per_batch": 4, "discounting": 0.99, "learning_rate": 3e-4, "entropy_cost": 1e-3,
             "reward_scaling": 1.0, "normalize_observations": True, "clipping_epsilon": 0.2, "gae_lambda": 0.95,
             "max_grad_norm": 1.0}
 HIDDEN = (64, 64)

@@ -1,8 +1,9 @@
 """Paired PPO-vs-PID evaluation of the committed policy on 256 episodes for two keys (README, Reinforcement learning).
 
-    python benchmarks/results/rl_level_flight/paired_eval.py
+    python benchmarks/results/rl_level_flight/paired_eval.py [POLICY.npz [OUT.json]]
 """
 import json
+import sys
 
 import jax
 import numpy as np
@@ -10,7 +11,10 @@ import numpy as np
 import jaxflight.envs as E
 from jaxflight.envs import training
 
-policy, cfg = training.load_policy("benchmarks/results/rl_level_flight/policy.npz")
+HERE = "benchmarks/results/rl_level_flight/"
+path = sys.argv[1] if len(sys.argv) > 1 else HERE + "policy.npz"
+out_path = sys.argv[2] if len(sys.argv) > 2 else HERE + "paired.json"
+policy, cfg = training.load_policy(path)
 env = training.make_env(cfg)
 out = {}
 for seed in (1000, 2024):
@@ -22,5 +26,5 @@ for seed in (1000, 2024):
                  "diff_se": float(d.std(ddof=1) / np.sqrt(len(d))), "frac_ppo_better": float((d > 0).mean()),
                  "ppo_terminated": float(np.mean(a.terminated)), "pid_terminated": float(np.mean(b.terminated))}
     print(seed, out[seed], flush=True)
-with open("benchmarks/results/rl_level_flight/paired.json", "w") as f:
+with open(out_path, "w") as f:
     json.dump(out, f, indent=1)
