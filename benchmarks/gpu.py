@@ -119,8 +119,9 @@ def main(argv=None) -> int:
         print("warning: running on CPU (JAX found no GPU); use --smoke for a quick check", flush=True)
     deadline = t0 + args.budget
     ns = SMOKE_N if args.smoke else FULL_N
-    step_rows(ns, ["euler"], doc, out, deadline - 60, *((0.05, 2) if args.smoke else (0.3, 5)))
-    step_rows(ns[:1] if args.smoke else ns[:4], ["rk4"], doc, out, deadline - 60, *((0.05, 2) if args.smoke else (0.3, 5)))
+    timing_args = (0.05, 2) if args.smoke else (0.3, 5)  # target seconds per timing, repeats
+    step_rows(ns, ["euler"], doc, out, deadline - 60, *timing_args)
+    step_rows(ns[:1] if args.smoke else ns[:4], ["rk4"], doc, out, deadline - 60, *timing_args)
 
     gradient = not args.no_gradient and (args.gradient or not args.smoke)
     if args.smoke and not gradient:

@@ -133,7 +133,8 @@ def other_table(doc: dict) -> str:
     if roof:
         f = roof["flops_per_step"]
         x = roof.get("xla_cost_analysis_per_step", {})
-        xs = f"; XLA's cost analysis of one jf.step (a scan body counted once): {x['euler']['flops']:.0f} / {x['rk4']['flops']:.0f}" \
+        xs = (f"; XLA's cost analysis of one jf.step (a scan body counted once): "
+              f"{x['euler']['flops']:.0f} / {x['rk4']['flops']:.0f}") \
             if "euler" in x else ""
         lines.append(f"| FLOPs per aircraft-step (hand count of the C code), Euler / RK4 | {f['euler']['flops']} / "
                      f"{f['rk4']['flops']} (+ {f['euler']['libm_calls']} / {f['rk4']['libm_calls']} libm calls){xs} |")

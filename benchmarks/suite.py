@@ -330,7 +330,8 @@ def flops_per_step(integrator: str, aircraft=None) -> dict:
     benchmarks/c_reference/jf_model.h (adds, multiplies, divides, square roots: 1 each; an FMA
     is 2; compares, selects, min/max, abs and negation: 0), and its libm calls apart.
 
-    Per element with area (all 8 of the seed's plane: the fuselage has a drag area): local velocity 12, v.n and v.c 10, angle to degrees 1, table 5 per
+    Per element with area (all 8 of the seed's plane: the fuselage has a drag area): local
+    velocity 12, v.n and v.c 10, angle to degrees 1, table 5 per
     ramp (knots - 1 ramps), flat-plate blend 26, drag/lift/force/moment 60 (= 109 + 5 ramps) and
     one atan2. Per derivative also: rotation matrix 36, body velocity 15, ISA and thrust 22 (2 exp,
     2 log), accelerations, quaternion rate, Euler's equations 85. Euler adds 26 + 13
@@ -366,7 +367,8 @@ def xla_flops_per_step(n: int = 1024) -> dict:
         fn = jax.jit(jax.vmap(lambda s, integ=integ: jf.step(aircraft, s, controls, DT, integrator=integ)))
         ca = fn.lower(init).compile().cost_analysis()
         ca = ca[0] if isinstance(ca, list) else ca
-        out[integ] = dict(flops=float(ca.get("flops", 0.0)) / n, transcendentals=float(ca.get("transcendentals", 0.0)) / n)
+        out[integ] = dict(flops=float(ca.get("flops", 0.0)) / n,
+                          transcendentals=float(ca.get("transcendentals", 0.0)) / n)
     return out
 
 
@@ -432,7 +434,8 @@ def run_suite(quick: bool, sections=SECTIONS, impls=IMPLS, out: Path | None = No
     res: dict = {}
     print("peak: FMA loop (benchmarks/c_reference/peak.c)", flush=True)
     info["peak_flops"] = c_ref.peak_flops()
-    print(f"  float32 {info['peak_flops']['f32'] / 1e9:.0f} GFLOP/s, float64 {info['peak_flops']['f64'] / 1e9:.0f} GFLOP/s")
+    pk = info["peak_flops"]
+    print(f"  float32 {pk['f32'] / 1e9:.0f} GFLOP/s, float64 {pk['f64'] / 1e9:.0f} GFLOP/s")
 
     if "step" in sections:
         cases = [c for c in _cases(quick) if c[0] in impls]
