@@ -152,6 +152,12 @@ def test_waypoint_pid_captures_waypoints():
     # each captured waypoint pays 10; the PID steering at the bearing captures most of them
     assert float(np.mean(np.asarray(ev.returns))) > 10.0
     assert np.mean(np.asarray(ev.reasons["ground"])) == 0.0
+    # an episode ends early only by finishing the route or a failure, and the reasons say which
+    ended = np.asarray(ev.terminated)
+    some = np.zeros_like(ended)
+    for flags in ev.reasons.values():
+        some |= np.asarray(flags)
+    np.testing.assert_array_equal(ended, some)
 
 
 def test_missing_brax_gives_an_install_hint():

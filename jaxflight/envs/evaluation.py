@@ -77,8 +77,9 @@ class Evaluation(NamedTuple):
 
     returns: (n,) sum of rewards until termination or ``steps``.
     lengths: (n,) control steps flown.
-    terminated: (n,) bool, ended by a termination (not by the step limit).
-    reasons: dict name -> (n,) bool, which termination fired.
+    terminated: (n,) bool, ended before the step limit (a failure, or ``finished`` for waypoints).
+    reasons: dict name -> (n,) bool, which termination fired (ground, stall_spin, out_of_box,
+      nonfinite, and finished where the task has it).
     trajectory: None, or a dict of (n, steps) arrays: time [s], altitude_error [m],
       heading_error_deg, airspeed_error [m/s], reward, throttle, elevator, aileron, alive.
     """
@@ -113,7 +114,7 @@ def evaluate(env: FlightEnv, controller: Controller, key, *, n: int, steps: int,
     """
     k_reset, k_act = jax.random.split(key)
     reset_keys = jax.random.split(k_reset, n)
-    names = ("ground", "stall_spin", "out_of_box", "nonfinite")
+    names = tuple(k for k in ("ground", "stall_spin", "out_of_box", "nonfinite", "finished") if k in env.METRICS)
 
     def lane(reset_key, act_key):
         s0 = env.reset(reset_key)
