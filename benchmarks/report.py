@@ -222,7 +222,8 @@ def plot(doc: dict, path: Path) -> Path:
         ax.set_title(f"{dtype}, {integ}")
         ax.grid(True, which="both", alpha=0.3)
         ax.set_ylabel("aircraft-steps/s")
-        ax.legend(fontsize=8)
+        if ax.get_legend_handles_labels()[0]:
+            ax.legend(fontsize=8)
     for ax in axes[-1]:
         ax.set_xlabel("N (aircraft)")
     m = doc["machine"]
