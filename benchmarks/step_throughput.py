@@ -36,7 +36,6 @@ import argparse
 import datetime
 import json
 import os
-import platform
 import subprocess
 import sys
 import time
@@ -230,24 +229,11 @@ def _numpy_worker(cases: list) -> None:
 def _machine_info() -> dict:
     import jax
     import jaxlib
-    import numpy as np
 
-    model, ids, isa = platform.processor(), {}, []
-    try:
-        fields = {}
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            key, _, value = line.partition(":")
-            fields.setdefault(key.strip(), value.strip())
-        model = fields.get("model name", model)
-        ids = {k.replace(" ", "_"): fields[k] for k in ("vendor_id", "cpu family", "model", "stepping", "cpu MHz")
-               if k in fields}
-        flags = set(fields.get("flags", "").split())
-        isa = [f for f in ("avx2", "fma", "avx512f", "avx512vl", "avx512_fp16", "amx_tile") if f in flags]
-    except OSError:
-        pass
-    return dict(cpu_model=model, cpu_id=ids, cpu_isa=isa, cores=os.cpu_count(), python=platform.python_version(),
-                jax=jax.__version__, jaxlib=jaxlib.__version__, numpy=np.__version__,
-                platform=platform.platform(), xla_flags_env=os.environ.get("XLA_FLAGS", ""))
+    sys.path.insert(0, str(HERE))
+    from timing import machine_info  # benchmarks/timing.py, shared with ``python -m benchmarks``
+
+    return dict(machine_info(), jax=jax.__version__, jaxlib=jaxlib.__version__)
 
 
 def _run_child(args: list, xla_flags: str, timeout: float) -> list:
