@@ -10,12 +10,9 @@ import sys
 
 
 def _cpu_flags() -> None:
-    flags = os.environ.get("XLA_FLAGS", "")
-    if "xla_cpu_prefer_vector_width" not in flags:
-        flags += " --xla_cpu_prefer_vector_width=512"
-    if "xla_force_host_platform_device_count" not in flags:
-        flags += f" --xla_force_host_platform_device_count={os.cpu_count() or 1}"
-    os.environ["XLA_FLAGS"] = flags.strip()
+    from jaxflight.cli import configure_cpu  # imports no JAX backend: the flags still take effect
+
+    configure_cpu(host_devices=os.cpu_count() or 1)
 
 
 def main(argv=None) -> int:

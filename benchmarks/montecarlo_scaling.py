@@ -33,12 +33,10 @@ from pathlib import Path
 
 
 def _setup_devices(count: int | None) -> None:
-    flags = os.environ.get("XLA_FLAGS", "")
-    if "xla_cpu_prefer_vector_width" not in flags:
-        flags += " --xla_cpu_prefer_vector_width=512"
-    if "xla_force_host_platform_device_count" not in flags:
-        flags += f" --xla_force_host_platform_device_count={count or os.cpu_count() or 1}"
-    os.environ["XLA_FLAGS"] = flags.strip()
+    sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
+    from jaxflight.cli import configure_cpu
+
+    configure_cpu(host_devices=count or os.cpu_count() or 1)
 
 
 def main(argv=None) -> int:

@@ -24,11 +24,19 @@ SUBCOMMANDS = {
 }
 
 
-def configure_cpu() -> None:
-    """XLA:CPU flags measured to help this simulator (see README); only when the user set none."""
+def configure_cpu(host_devices: int | None = None) -> None:
+    """XLA:CPU flags measured to help this simulator (see README), each only where XLA_FLAGS names none.
+
+    512-bit vectors (AVX-512 machines; harmless elsewhere) and, when ``host_devices`` is given,
+    the CPU split into that many XLA host devices (what ``jax.sharding`` spreads a batch over).
+    XLA reads the flags when JAX first starts a backend, so call this before any computation.
+    """
     flags = os.environ.get("XLA_FLAGS", "")
     if "xla_cpu_prefer_vector_width" not in flags:
-        os.environ["XLA_FLAGS"] = (flags + " --xla_cpu_prefer_vector_width=512").strip()
+        flags += " --xla_cpu_prefer_vector_width=512"
+    if host_devices is not None and "xla_force_host_platform_device_count" not in flags:
+        flags += f" --xla_force_host_platform_device_count={max(int(host_devices), 1)}"
+    os.environ["XLA_FLAGS"] = flags.strip()
 
 
 def aircraft_from_spec(spec: str, flag: str = "--aircraft"):

@@ -20,6 +20,8 @@ import sys
 import time
 from pathlib import Path
 
+from jaxflight.cli import configure_cpu
+
 DEFAULT_N = 2048
 
 
@@ -45,13 +47,8 @@ def register(subparsers) -> None:
 
 
 def _configure_devices(requested: int | None) -> None:
-    """Split a CPU into host devices (must happen before JAX starts its backends)."""
-    flags = os.environ.get("XLA_FLAGS", "")
-    if "xla_force_host_platform_device_count" in flags:
-        return
-    count = requested if requested is not None else (os.cpu_count() or 1)
-    if count > 1:
-        os.environ["XLA_FLAGS"] = (flags + f" --xla_force_host_platform_device_count={count}").strip()
+    """Split a CPU into host devices, one per core by default (before JAX starts its backends)."""
+    configure_cpu(host_devices=requested if requested is not None else (os.cpu_count() or 1))
 
 
 def main(args: argparse.Namespace) -> int:
