@@ -104,24 +104,53 @@ _ASIN_COEFFS = (
 )
 
 
+# asin(w) = w * sum_k a_k w^(2k), the Taylor series a_k = (2k)! / (4^k (k!)^2 (2k + 1)), 18 terms:
+# for |w| <= sin(pi/8) the first omitted term is below 4e-18 relative (float64 needs 1.1e-16).
+_ASIN_TAYLOR_F64 = tuple(math.comb(2 * k, k) / (4.0**k * (2 * k + 1)) for k in range(18))
+_SIN_PI_8, _COS_PI_8 = math.sin(math.pi / 8), math.cos(math.pi / 8)
+
+
+def _first_octant_angle_f64(t, big):
+    """asin(t) for the unit vector (big, t), 0 <= t <= big, float64 [rad] in [0, pi/4].
+
+    Above pi/8 the vector is rotated by -pi/8 (two products), which leaves an
+    angle in [0, pi/8]: there the Taylor series of asin converges to float64
+    accuracy in 18 terms. Below, asin(t) directly, so a zero angle stays exactly
+    zero (the seed's fin table jumps there). No division, no libm call: XLA:CPU
+    vectorises it.
+    """
+    rotate = t > _SIN_PI_8
+    w = jnp.where(rotate, t * _COS_PI_8 - big * _SIN_PI_8, t)  # sin(angle - pi/8) or sin(angle)
+    u = w * w
+    p = _ASIN_TAYLOR_F64[-1]
+    for k in reversed(_ASIN_TAYLOR_F64[:-1]):
+        p = p * u + k
+    return jnp.where(rotate, math.pi / 8, 0.0) + w * p
+
+
 def unit_angle(sin_a, cos_a, y=None, x=None):
     """The angle in (-pi, pi] of the unit vector (cos_a, sin_a), without a division.
 
     The smaller of |sin_a|, |cos_a| is at most sqrt(1/2), where an odd
-    polynomial gives asin to float32 accuracy; the octant is restored by
-    reflections, as in ``fast_atan2``. Callers that normalise a vector anyway
+    polynomial gives asin to float32 accuracy (float64: a rotation by pi/8 and
+    asin's Taylor series, ``_first_octant_angle_f64``); the octant is restored
+    by reflections, as in ``fast_atan2``. Callers that normalise a vector anyway
     get its angle for the price of a polynomial (``fast_atan2`` needs a divide,
-    which also makes XLA:CPU store its result in a separate kernel).
+    which also makes XLA:CPU store its result in a separate kernel; XLA:CPU's
+    own atan2 is a scalar libm call per lane, about half of a float64 step).
 
-    Float64 inputs use ``jnp.arctan2(y, x)`` (reference accuracy) when the
-    unnormalised components are given, else ``arctan2(sin_a, cos_a)``.
+    The result is exact only for unit vectors: an input of length 1 + e is off
+    by about e rad. ``y``, ``x`` (the unnormalised components) are accepted for
+    callers that have them and are not used.
     """
-    if jnp.result_type(sin_a, cos_a) == jnp.float64:
-        y, x = (sin_a, cos_a) if y is None else (y, x)
-        zero = (x == 0.0) & (y == 0.0)
-        return jnp.where(zero, 0.0, jnp.arctan2(jnp.where(zero, 0.0, y), jnp.where(zero, 1.0, x)))
+    del y, x
     s, c = jnp.abs(sin_a), jnp.abs(cos_a)
     t = jnp.minimum(s, c)
+    if jnp.result_type(sin_a, cos_a) == jnp.float64:
+        r = _first_octant_angle_f64(t, jnp.maximum(s, c))
+        r = jnp.where(s > c, 0.5 * math.pi - r, r)
+        r = jnp.where(cos_a < 0.0, math.pi - r, r)
+        return jnp.where(sin_a < 0.0, -r, r)
     u = t * t
     p = _ASIN_COEFFS[-1]
     for k in reversed(_ASIN_COEFFS[:-1]):

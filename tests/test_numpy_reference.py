@@ -182,6 +182,15 @@ def test_fast_math_kernels():
     assert np.max(np.abs((angle - exact + np.pi) % (2 * np.pi) - np.pi)) < 5e-7  # about 2 ulp at pi
     pi32 = float(np.float32(np.pi))
     assert np.all(np.abs(angle) <= pi32)
+    with jax.enable_x64(True):  # float64: rotation by pi/8 and asin's Taylor series, against libm's atan2
+        t64 = np.concatenate([rng.uniform(-np.pi, np.pi, 200_000), np.linspace(-np.pi, np.pi, 4097),
+                              np.pi / 8 + np.linspace(-1e-9, 1e-9, 101), [0.0, np.pi / 2, np.pi]])
+        s64, c64 = np.sin(t64), np.cos(t64)
+        angle64 = np.asarray(jax.jit(m.unit_angle)(s64, c64))
+    assert angle64.dtype == np.float64
+    d = (angle64 - np.arctan2(s64, c64) + np.pi) % (2 * np.pi) - np.pi
+    assert np.max(np.abs(d)) <= 2 * np.spacing(np.pi)  # 8.9e-16 rad
+    assert angle64[-3] == 0.0 and angle64[-1] == np.pi  # a zero angle stays exactly zero (the seed's fin jump)
 
 
 def test_materialize_is_the_identity_with_gradients():
