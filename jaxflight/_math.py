@@ -148,14 +148,12 @@ def unit_angle(sin_a, cos_a, y=None, x=None):
     t = jnp.minimum(s, c)
     if jnp.result_type(sin_a, cos_a) == jnp.float64:
         r = _first_octant_angle_f64(t, jnp.maximum(s, c))
-        r = jnp.where(s > c, 0.5 * math.pi - r, r)
-        r = jnp.where(cos_a < 0.0, math.pi - r, r)
-        return jnp.where(sin_a < 0.0, -r, r)
-    u = t * t
-    p = _ASIN_COEFFS[-1]
-    for k in reversed(_ASIN_COEFFS[:-1]):
-        p = p * u + k
-    r = t * p
+    else:
+        u = t * t
+        p = _ASIN_COEFFS[-1]
+        for k in reversed(_ASIN_COEFFS[:-1]):
+            p = p * u + k
+        r = t * p
     r = jnp.where(s > c, 0.5 * math.pi - r, r)
     r = jnp.where(cos_a < 0.0, math.pi - r, r)
     return jnp.where(sin_a < 0.0, -r, r)
