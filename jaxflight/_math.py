@@ -128,6 +128,16 @@ def _first_octant_angle_f64(t, big):
     return jnp.where(rotate, math.pi / 8, 0.0) + w * p
 
 
+def _from_first_octant(r, swapped, x, y):
+    """The angle in (-pi, pi] of (x, y) from r, the angle in [0, pi/4] of its first-octant reflection.
+
+    ``swapped``: |y| > |x| (r was measured from the y axis).
+    """
+    r = jnp.where(swapped, 0.5 * math.pi - r, r)
+    r = jnp.where(x < 0.0, math.pi - r, r)
+    return jnp.where(y < 0.0, -r, r)
+
+
 def unit_angle(sin_a, cos_a, y=None, x=None):
     """The angle in (-pi, pi] of the unit vector (cos_a, sin_a), without a division.
 
@@ -154,9 +164,7 @@ def unit_angle(sin_a, cos_a, y=None, x=None):
         for k in reversed(_ASIN_COEFFS[:-1]):
             p = p * u + k
         r = t * p
-    r = jnp.where(s > c, 0.5 * math.pi - r, r)
-    r = jnp.where(cos_a < 0.0, math.pi - r, r)
-    return jnp.where(sin_a < 0.0, -r, r)
+    return _from_first_octant(r, s > c, cos_a, sin_a)
 
 
 def fast_atan2(y, x):
@@ -177,10 +185,7 @@ def fast_atan2(y, x):
     p = _ATAN_COEFFS[-1]
     for c in reversed(_ATAN_COEFFS[:-1]):
         p = p * s + c
-    r = a * p
-    r = jnp.where(ay > ax, 0.5 * math.pi - r, r)
-    r = jnp.where(x < 0.0, math.pi - r, r)
-    return jnp.where(y < 0.0, -r, r)
+    return _from_first_octant(a * p, ay > ax, x, y)
 
 
 @jax.custom_jvp
