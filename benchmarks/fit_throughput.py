@@ -31,6 +31,7 @@ import jax.numpy as jnp
 import numpy as np
 
 import jaxflight as jf
+from jaxflight._compile import compiler_options
 from jaxflight import fit as ft
 from jaxflight import manoeuvres as mn
 from jaxflight import records as rc
@@ -72,7 +73,7 @@ def gradient_throughput(ac, records, steps):
 
         return jnp.sum(jax.vmap(one)(u, target))
 
-    g = jax.jit(jax.grad(loss), compiler_options=ft.COMPILER_OPTIONS)
+    g = jax.jit(jax.grad(loss), compiler_options=compiler_options())
     theta = jnp.array([1.0, 1.0])
     first, run = timed(g, theta)
     return dict(records=R, steps=steps, compile_plus_first_s=first, run_s=run, gradient_evals_per_s=1.0 / run,

@@ -57,3 +57,8 @@ from .linearize import Linearization, Mode, format_modes, linearize, modes  # no
 __all__ += ["LIMIT_NAMES", "Linearization", "Mode", "TRIM_CONVERGED", "TRIM_INFEASIBLE", "TRIM_MAX_ITERATIONS",
             "TRIM_NONFINITE", "TRIM_STATUS_NAMES", "TrimResult", "format_modes", "linearize", "minimum_airspeed",
             "modes", "trim", "trim_residual"]
+
+# XLA:CPU compile-time setting for notebooks and scripts (call before any computation).
+from ._compile import use_classic_cpu_emitters  # noqa: E402
+
+__all__ += ["use_classic_cpu_emitters"]

@@ -62,7 +62,6 @@ air and the ISA atmosphere (or ``atmosphere=``) are assumed.
 from __future__ import annotations
 
 import dataclasses
-import functools
 import math
 import re
 import sys
@@ -74,6 +73,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from ._compile import lazy_jit
 from .aircraft import CONTROL_AXES, Aircraft, mass_properties
 from .atmosphere import ISA
 from .records import (ANGLE_CHANNELS, CONTROL_CHANNELS, OUTPUT_CHANNELS, FlightRecord, measure,
@@ -109,12 +109,6 @@ DEFAULT_BOUNDS = {"cl_scale": (0.2, 5.0), "cd_scale": (0.1, 10.0), "cl_offset": 
                   "cd_offset": (-0.5, 0.5), "cl_table": (-3.0, 3.0), "cd_table": (-1.0, 1.0),
                   "incidence": (-0.3, 0.3), "control_gain": (0.1, 3.0), "thrust": ("rel", 0.1, 5.0),
                   "mass": ("rel", 0.3, 3.0), "cg": ("abs+", -2.0, 2.0), "inertia": ("rel", 0.2, 5.0)}
-
-
-#: XLA:CPU options for the compiled fit kernels. The new CPU fusion emitters made
-#: these (large, forward-mode differentiated) programs compile 2-4x slower for a
-#: 2.5x faster run; a fit compiles once and runs briefly, so they are turned off.
-COMPILER_OPTIONS = {"xla_cpu_use_fusion_emitters": False}
 
 
 class FitError(ValueError):
@@ -514,7 +508,7 @@ def _wrap(d, mask):
     return jnp.where(mask, jnp.arctan2(jnp.sin(d), jnp.cos(d)), d)
 
 
-@functools.partial(jax.jit, compiler_options=COMPILER_OPTIONS)
+@lazy_jit
 def _solve(a, g, lam, free_mask):
     """LM step: (A + lam * diag(A)) dx = -g over the free variables (others held: dx = 0)."""
     d = jnp.maximum(jnp.diagonal(a), 1e-9 * jnp.max(jnp.diagonal(a)) + 1e-12)
@@ -613,7 +607,7 @@ def _normal_equations_impl(x, data, pdata, nominal, atmosphere, cont_scale, free
                 per_channel=per_channel)
 
 
-_normal_equations = jax.jit(_normal_equations_impl, static_argnames=("cfg",), compiler_options=COMPILER_OPTIONS)
+_normal_equations = lazy_jit(_normal_equations_impl, static_argnames=("cfg",))
 
 
 # ----------------------------------------------------------------------------- result

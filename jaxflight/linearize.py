@@ -148,7 +148,7 @@ def _linearize_batch_impl(aircraft, x0, u0, atmosphere, gravity):
 def _linearize_batch(*args):
     global _linearize_jitted
     if _linearize_jitted is None:
-        from .trim import lazy_jit
+        from ._compile import lazy_jit
 
         _linearize_jitted = lazy_jit(_linearize_batch_impl)
     return _linearize_jitted(*args)

@@ -17,13 +17,13 @@ general trim solver (``jaxflight.trim``) is the place for anything more.
 
 from __future__ import annotations
 
-import functools
 from typing import NamedTuple, Sequence
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 
+from ._compile import lazy_jit
 from .atmosphere import ISA, STANDARD_GRAVITY
 from .records import CONTROL_CHANNELS
 from .sim import loads
@@ -51,12 +51,10 @@ class Trim(NamedTuple):
     converged: jax.Array
 
 
-#: XLA:CPU options for the trim kernel (see ``jaxflight.fit.COMPILER_OPTIONS``).
-_COMPILER_OPTIONS = {"xla_cpu_use_fusion_emitters": False}
 _FD = 1e-6
 
 
-@functools.partial(jax.jit, compiler_options=_COMPILER_OPTIONS)
+@lazy_jit
 def _trim_residual_and_jacobian(x, aircraft, airspeed, altitude, flap, atmosphere, gravity):
     """Residual (3,) at x = (throttle, elevator, pitch) and its (3, 3) Jacobian (central differences).
 

@@ -434,12 +434,11 @@ def _simulate_outputs_impl(aircraft, state, u, dt_sub, atmosphere, wind, *, subs
 
 def _simulate_outputs(*args, **kwargs):
     """Jitted ``_simulate_outputs_impl`` (built on first use: importing this module needs no JAX)."""
-    import jax
+    from ._compile import lazy_jit
 
     global _SIMULATE_JIT
     if _SIMULATE_JIT is None:
-        _SIMULATE_JIT = jax.jit(_simulate_outputs_impl, static_argnames=("substeps", "integrator", "channels"),
-                                compiler_options={"xla_cpu_use_fusion_emitters": False})
+        _SIMULATE_JIT = lazy_jit(_simulate_outputs_impl, static_argnames=("substeps", "integrator", "channels"))
     return _SIMULATE_JIT(*args, **kwargs)
 
 

@@ -82,67 +82,13 @@ import numpy as np
 from jax.custom_derivatives import SymbolicZero
 
 from . import _math as m
+from ._compile import lazy_jit
 from ._pytree import pytree_dataclass
 from .aero import thrust_force
 from .aircraft import Aircraft
 from .atmosphere import ISA, STANDARD_GRAVITY
 from .dynamics import Flat, inertia_times
 from .state import Controls, State, quaternion_from_euler
-
-# --- compilation -------------------------------------------------------------------------------
-
-#: XLA options for the solver's compilations, where this XLA accepts them. XLA:CPU's newer loop
-#: fusion emitters took twice as long to compile the trim solver (6.5 s against 3.5 s for 1024
-#: points, JAX 0.10.2, 2-core CPU) and ran no faster; the option is per compilation (nothing
-#: global changes) and is dropped if this XLA does not know it.
-_COMPILER_OPTIONS = {"xla_cpu_use_fusion_emitters": False}
-_accepted_options = None
-
-
-def compiler_options():
-    """The subset of ``_COMPILER_OPTIONS`` this XLA accepts (probed once, on first use)."""
-    global _accepted_options
-    if _accepted_options is None:
-        try:
-            jax.jit(lambda x: x + 1.0, compiler_options=_COMPILER_OPTIONS).lower(1.0).compile()
-            _accepted_options = dict(_COMPILER_OPTIONS)
-        except Exception:  # an unknown option, or a backend that rejects it
-            _accepted_options = {}
-    return _accepted_options or None
-
-
-class lazy_jit:
-    """``jax.jit`` created on first call; with ``compiler_options()`` when called at top level.
-
-    JAX accepts compiler options only on a top-level jit, so calls with traced
-    arguments (inside a user's ``jit``, ``grad``, ``vmap``) use a plain
-    ``jax.jit`` of the same function. Creating the jits lazily keeps
-    ``import jaxflight`` from initialising the backend.
-    """
-
-    def __init__(self, fun=None, **jit_kwargs):
-        self.fun, self.jit_kwargs, self._top, self._nested = fun, jit_kwargs, None, None
-        if fun is not None:
-            functools.update_wrapper(self, fun)
-
-    def __call__(self, *args, **kwargs):
-        if self.fun is None:  # used as @lazy_jit(static_argnames=...)
-            return lazy_jit(args[0], **self.jit_kwargs)
-        return self._pick(args, kwargs)(*args, **kwargs)
-
-    def _pick(self, args, kwargs):
-        traced = any(isinstance(x, jax.core.Tracer) for x in jax.tree_util.tree_leaves((args, kwargs)))
-        if traced:
-            if self._nested is None:
-                self._nested = jax.jit(self.fun, **self.jit_kwargs)
-            return self._nested
-        if self._top is None:
-            self._top = jax.jit(self.fun, compiler_options=compiler_options(), **self.jit_kwargs)
-        return self._top
-
-    def lower(self, *args, **kwargs):
-        return self._pick(args, kwargs).lower(*args, **kwargs)
-
 
 # --- status codes (one per lane) -------------------------------------------------------------
 TRIM_CONVERGED = 0  #: max |residual| < tol

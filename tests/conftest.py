@@ -1,14 +1,13 @@
 """Shared fixtures: float64 contexts and the seed's aircraft; the suite's XLA flags."""
 
-import os
-
 # Compile with XLA:CPU's classic loop emitters: the suite is dominated by compiling gradient
 # graphs, which this makes 2-3x faster (two gradient tests of test_api: 113 s -> 51 s CPU time).
 # What users run (XLA's defaults) is checked against this in test_default_codegen.py, in a
-# subprocess with the flag removed. Set before jax is imported (XLA reads XLA_FLAGS once).
-CLASSIC_EMITTERS = "--xla_cpu_use_fusion_emitters=false"
-if "xla_cpu_use_fusion_emitters" not in os.environ.get("XLA_FLAGS", ""):
-    os.environ["XLA_FLAGS"] = (os.environ.get("XLA_FLAGS", "") + " " + CLASSIC_EMITTERS).strip()
+# subprocess with the flag removed. jaxlib 0.11 removed the flag: there the suite compiles
+# with XLA's defaults. Set before any computation (XLA reads XLA_FLAGS when a backend starts).
+from jaxflight._compile import use_classic_cpu_emitters
+
+CLASSIC_EMITTERS = use_classic_cpu_emitters()
 
 import jax  # noqa: E402
 import pytest  # noqa: E402

@@ -10,10 +10,9 @@ import os
 import subprocess
 import sys
 
-import jax
 import numpy as np
 
-import jaxflight as jf
+from jaxflight._compile import xla_has_classic_emitters
 
 LANES, STEPS = 64, 100
 LOADS_RTOL = {"float32": 2e-5, "float64": 1e-11}
@@ -62,7 +61,10 @@ def _rel(a, b):
 
 def test_default_xla_codegen_matches_the_suites():
     suite_flags = os.environ.get("XLA_FLAGS", "")
-    assert "xla_cpu_use_fusion_emitters=false" in suite_flags  # conftest's choice is in force here
+    in_force = "xla_cpu_use_fusion_emitters=false" in suite_flags
+    assert in_force == xla_has_classic_emitters()  # conftest's choice is in force here
+    if not in_force:  # jaxlib >= 0.11: the whole suite already runs XLA's default codegen
+        return
     default_flags = " ".join(f for f in suite_flags.split() if "xla_cpu_use_fusion_emitters" not in f)
     default, classic = _run(default_flags), _run(suite_flags)
     for dtype in ("float32", "float64"):

@@ -309,6 +309,13 @@ def two_device_child(tmp_path_factory):
         proc.wait()
 
 
+#: XLA 0.12 compiles the two-device (SPMD-partitioned) chunk with other fusions than the
+#: one-device one, and a few float32 per-lane values come out 1 ulp apart; JAX 0.10.2 and
+#: 0.11.2 gave bitwise-identical lanes (checked with both). Integer outputs stay exact.
+XLA_BITWISE_ACROSS_DEVICE_COUNTS = tuple(int(x) for x in jax.__version__.split(".")[:2]) < (0, 12)
+LANE_FLOATS = ("state", "obs")
+
+
 def test_identical_on_two_devices(run_a, two_device_child):
     proc, out = two_device_child
     stdout, stderr = proc.communicate(timeout=300)
@@ -317,7 +324,11 @@ def test_identical_on_two_devices(run_a, two_device_child):
     assert timing["device_count"] == 2 and timing["devices"] == 2 and timing["chunk_size"] == 512
     with np.load(out, allow_pickle=False) as z:
         for k, v in run_a.finals.items():
-            np.testing.assert_array_equal(z[f"lane_{k}"], v, err_msg=k)
+            if k in LANE_FLOATS and not XLA_BITWISE_ACROSS_DEVICE_COUNTS:
+                # float32: 1 ulp is ~1.2e-7 relative; seen: 9 of 3900 values 1 ulp apart (JAX 0.12.1)
+                np.testing.assert_allclose(z[f"lane_{k}"], v, rtol=1e-6, atol=1e-6, err_msg=k)
+            else:
+                np.testing.assert_array_equal(z[f"lane_{k}"], v, err_msg=k)
         np.testing.assert_array_equal(z["record_hist"], run_a.record["hist"])
         np.testing.assert_array_equal(z["event_counts"], run_a.event_counts)
 

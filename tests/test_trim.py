@@ -20,6 +20,7 @@ import pytest
 import scipy.optimize
 
 import jaxflight as jf
+from jaxflight._compile import compiler_options
 
 # the modules (the package attributes jaxflight.trim / jaxflight.linearize are the functions)
 T = importlib.import_module("jaxflight.trim")
@@ -269,7 +270,7 @@ def test_implicit_gradients_match_central_differences(aircraft):
     p0 = jnp.array([float(aircraft.max_thrust), float(aircraft.element_mass[7]), float(aircraft.incidence[0]), 60.0])
     # jitted as one program with the solver's compiler options (half the compile time of an unjitted
     # jacrev, whose inner jits cannot take options); the same derivative rule either way
-    jac = np.asarray(jax.jit(jax.jacrev(solve), compiler_options=T.compiler_options())(p0))
+    jac = np.asarray(jax.jit(jax.jacrev(solve), compiler_options=compiler_options())(p0))
     fd = np.zeros_like(jac)
     for k in range(4):
         h = 1e-4 * abs(float(p0[k]))

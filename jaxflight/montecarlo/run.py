@@ -10,7 +10,11 @@ results are merged, so the devices do not wait for the host.
 Determinism: lane i depends only on (key, i) (``jax.random.fold_in``), so
 results are identical for any chunk size and device count (per-lane values,
 counts, histograms and extremes bitwise; means and standard deviations to
-float rounding, as the summation order changes with the chunking).
+float rounding, as the summation order changes with the chunking). One
+exception, seen with JAX 0.12.1 and not with 0.10.2 or 0.11.2: XLA fuses the
+several-device program differently, and a few float32 per-lane values (9 of
+3900 in the test) differ by 1 ulp from a one-device run; counts, events and
+histograms stayed identical (tests/test_montecarlo.py).
 
 Checkpoint / resume: with ``checkpoint_dir`` the accumulators are written
 atomically after every ``checkpoint_every`` chunks; a run started again with

@@ -1,0 +1,96 @@
+"""Per-compilation XLA options, where this XLA knows them, and a ``jit`` that applies them.
+
+The solvers (trim, fit, the manoeuvre trims, recorded-flight replays) compile
+large, differentiated programs that run briefly. XLA:CPU's newer loop fusion
+emitters compiled them 2-4x slower for no gain in the run (JAX 0.10.2, 2-core
+CPU: trim of 1024 points 6.5 s against 3.5 s), so their jits ask for the
+classic emitters. The option is per compilation (nothing global changes). XLA
+0.11 removed it (``No such compile option``), so it is probed once and dropped
+where it is unknown: the same code then compiles with that XLA's defaults.
+"""
+
+from __future__ import annotations
+
+import functools
+import importlib.metadata
+import os
+
+import jax
+
+#: What the solvers' top-level jits ask for, where this XLA accepts it.
+SOLVER_COMPILER_OPTIONS = {"xla_cpu_use_fusion_emitters": False}
+_accepted_options = None
+
+#: The same choice for every compilation of a process (notebooks, the test suite).
+CLASSIC_EMITTERS_FLAG = "--xla_cpu_use_fusion_emitters=false"
+
+
+def xla_has_classic_emitters() -> bool:
+    """Whether the installed jaxlib still knows ``--xla_cpu_use_fusion_emitters`` (removed in 0.11).
+
+    Read from the version, not probed: XLA aborts the process on a flag it does not know.
+    """
+    major, minor = (int(x) for x in importlib.metadata.version("jaxlib").split(".")[:2])
+    return (major, minor) < (0, 11)
+
+
+def use_classic_cpu_emitters() -> bool:
+    """Compile everything in this process with XLA:CPU's classic loop emitters, where XLA has them.
+
+    Large gradient and solver programs compile 2-3x faster with them on JAX 0.10 (see the
+    module docstring). Adds ``CLASSIC_EMITTERS_FLAG`` to ``XLA_FLAGS`` unless XLA_FLAGS already
+    says something about the emitters; XLA reads the flags when JAX starts its first backend,
+    so call this before any computation (importing jax or jaxflight is fine). Returns whether
+    the classic emitters are in force.
+    """
+    flags = os.environ.get("XLA_FLAGS", "")
+    if "xla_cpu_use_fusion_emitters" not in flags and xla_has_classic_emitters():
+        os.environ["XLA_FLAGS"] = f"{flags} {CLASSIC_EMITTERS_FLAG}".strip()
+    return CLASSIC_EMITTERS_FLAG.lstrip("-") in os.environ.get("XLA_FLAGS", "")
+
+
+def compiler_options():
+    """The subset of ``SOLVER_COMPILER_OPTIONS`` this XLA accepts (probed once, on first use), or None."""
+    global _accepted_options
+    if _accepted_options is None:
+        try:
+            jax.jit(lambda x: x + 1.0, compiler_options=SOLVER_COMPILER_OPTIONS).lower(1.0).compile()
+            _accepted_options = dict(SOLVER_COMPILER_OPTIONS)
+        except Exception:  # an unknown option, or a backend that rejects it
+            _accepted_options = {}
+    return _accepted_options or None
+
+
+class lazy_jit:
+    """``jax.jit`` created on first call; with ``compiler_options()`` when called at top level.
+
+    JAX accepts compiler options only on a top-level jit, so calls with traced
+    arguments (inside a user's ``jit``, ``grad``, ``vmap``) use a plain
+    ``jax.jit`` of the same function. Creating the jits lazily keeps
+    ``import jaxflight`` from initialising the backend.
+
+    Use as ``lazy_jit(fun)``, ``@lazy_jit`` or ``@lazy_jit(static_argnames=...)``.
+    """
+
+    def __init__(self, fun=None, **jit_kwargs):
+        self.fun, self.jit_kwargs, self._top, self._nested = fun, jit_kwargs, None, None
+        if fun is not None:
+            functools.update_wrapper(self, fun)
+
+    def __call__(self, *args, **kwargs):
+        if self.fun is None:  # used as @lazy_jit(static_argnames=...)
+            return lazy_jit(args[0], **self.jit_kwargs)
+        return self._pick(args, kwargs)(*args, **kwargs)
+
+    def _pick(self, args, kwargs):
+        traced = any(isinstance(x, jax.core.Tracer) for x in jax.tree_util.tree_leaves((args, kwargs)))
+        if traced:
+            if self._nested is None:
+                self._nested = jax.jit(self.fun, **self.jit_kwargs)
+            return self._nested
+        if self._top is None:
+            self._top = jax.jit(self.fun, compiler_options=compiler_options(), **self.jit_kwargs)
+        return self._top
+
+    def lower(self, *args, **kwargs):
+        return self._pick(args, kwargs).lower(*args, **kwargs)
