@@ -152,8 +152,17 @@ def unit_angle(sin_a, cos_a, y=None, x=None):
     The result is exact only for unit vectors: an input of length 1 + e is off
     by about e rad. ``y``, ``x`` (the unnormalised components) are accepted for
     callers that have them and are not used.
+
+    Derivative: that of atan2 on the unit circle, cos_a d(sin_a) - sin_a d(cos_a)
+    (a custom JVP), not the polynomial's: reverse mode then stores no Horner
+    intermediates (one per term and element) and no octant masks.
     """
     del y, x
+    return _unit_angle(sin_a, cos_a)
+
+
+@jax.custom_jvp
+def _unit_angle(sin_a, cos_a):
     s, c = jnp.abs(sin_a), jnp.abs(cos_a)
     t = jnp.minimum(s, c)
     if jnp.result_type(sin_a, cos_a) == jnp.float64:
@@ -165,6 +174,12 @@ def unit_angle(sin_a, cos_a, y=None, x=None):
             p = p * u + k
         r = t * p
     return _from_first_octant(r, s > c, cos_a, sin_a)
+
+
+@_unit_angle.defjvp
+def _unit_angle_jvp(primals, tangents):
+    (sin_a, cos_a), (d_sin, d_cos) = primals, tangents
+    return _unit_angle(sin_a, cos_a), cos_a * d_sin - sin_a * d_cos
 
 
 def fast_atan2(y, x):

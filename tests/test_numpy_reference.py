@@ -193,6 +193,25 @@ def test_fast_math_kernels():
     assert angle64[-3] == 0.0 and angle64[-1] == np.pi  # a zero angle stays exactly zero (the seed's fin jump)
 
 
+def test_unit_angle_derivative_is_atan2s():
+    """The angle's custom JVP: atan2's derivative (analytic), forward and reverse, both dtypes."""
+    from jaxflight import _math as m
+
+    t = np.concatenate([np.linspace(-np.pi, np.pi, 1001), [0.0, np.pi / 8, np.pi / 4, np.pi / 2]])
+    for dtype, tol in (("float32", 2e-6), ("float64", 1e-14)):
+        with jax.enable_x64(dtype == "float64"):
+            s, c = np.sin(t).astype(dtype), np.cos(t).astype(dtype)
+            ds, dc = jax.vmap(jax.grad(m.unit_angle, argnums=(0, 1)))(s, c)
+            np.testing.assert_allclose(np.asarray(ds), c, rtol=0, atol=tol)  # d atan2(s, c) / ds = c / (s^2 + c^2)
+            np.testing.assert_allclose(np.asarray(dc), -s, rtol=0, atol=tol)
+            # through a normalisation, as in the loads: the angle of (x, y) by forward mode vs atan2's
+            x, y = 3.0 * np.cos(t).astype(dtype), 3.0 * np.sin(t).astype(dtype)
+            inv = lambda x, y: 1.0 / jnp.sqrt(x * x + y * y)  # noqa: E731
+            angle = lambda x, y: m.unit_angle(y * inv(x, y), x * inv(x, y))  # noqa: E731
+            _, d_dx = jax.jvp(jax.vmap(angle), (x, y), (np.ones_like(x), np.zeros_like(y)))
+            np.testing.assert_allclose(np.asarray(d_dx), -y / (x * x + y * y), rtol=0, atol=10 * tol)
+
+
 def test_materialize_is_the_identity_with_gradients():
     from jaxflight import _math as m
 
