@@ -34,8 +34,10 @@ from __future__ import annotations
 import dataclasses
 from collections.abc import Sequence
 
+import jax
 import jax.numpy as jnp
 import numpy as np
+from jax.custom_derivatives import SymbolicZero
 
 from ._pytree import pytree_dataclass
 
@@ -171,6 +173,62 @@ def piecewise_linear(x, knots, values):
     return out
 
 
+def _ramp_sum(xc, knots, values):
+    """values[0] + sum_k ds_k max(xc - knot_k, 0): the piecewise-linear table ``values`` (K,) at xc."""
+    ds = _slope_changes(knots, values)
+    out = values[0]
+    for k in range(knots.shape[-1] - 1):
+        out = out + ds[k] * jnp.maximum(xc - knots[k], 0.0)
+    return out
+
+
+def _blend(v, down, up):
+    """(3, K) neutral / flap-down / flap-up rows -> (K,) values at this deflection."""
+    return v[0] + down * (v[1] - v[0]) + up * (v[2] - v[0])
+
+
+@jax.custom_jvp
+def _blended_lookup(xc, down, up, knots, rows):
+    """The table ``rows`` (3, K), blended to the deflection (down, up), at the clipped angle xc [deg]."""
+    return _ramp_sum(xc, knots, _blend(rows, down, up))
+
+
+def _blended_lookup_jvp(primals, tangents):
+    """The lookup's derivative without one saved ramp and mask per breakpoint.
+
+    Differentiating ``_ramp_sum`` as written keeps, for reverse mode, every
+    breakpoint's ramp and its mask (the largest share of the step's residuals).
+    Here: slope(xc) dxc, the flap's effect as the difference of two lookups
+    per deflection direction, and (only when the table itself has a tangent,
+    as when fitting it) the lookup of the blended tangent table. Tangents of
+    the breakpoints fall back to differentiating the formula.
+    """
+    xc, down, up, knots, rows = primals
+    dxc, ddown, dup, dknots, drows = tangents
+    if not isinstance(dknots, SymbolicZero):
+        filled = tuple(jnp.zeros_like(p) if isinstance(t, SymbolicZero) else t for p, t in zip(primals, tangents))
+        return jax.jvp(_blended_lookup.fun, primals, filled)
+    values = _blend(rows, down, up)
+    out = _ramp_sum(xc, knots, values)
+    tangent = jnp.zeros_like(out)
+    if not isinstance(dxc, SymbolicZero):
+        ds = _slope_changes(knots, values)
+        slope = sum(ds[k] * (xc > knots[k]) for k in range(knots.shape[-1] - 1))
+        tangent = tangent + slope * dxc
+    if not (isinstance(ddown, SymbolicZero) and isinstance(dup, SymbolicZero)):
+        neutral = _ramp_sum(xc, knots, rows[0])
+        if not isinstance(ddown, SymbolicZero):
+            tangent = tangent + ddown * (_ramp_sum(xc, knots, rows[1]) - neutral)
+        if not isinstance(dup, SymbolicZero):
+            tangent = tangent + dup * (_ramp_sum(xc, knots, rows[2]) - neutral)
+    if not isinstance(drows, SymbolicZero):
+        tangent = tangent + _ramp_sum(xc, knots, _blend(drows, down, up))
+    return out, tangent
+
+
+_blended_lookup.defjvp(_blended_lookup_jvp, symbolic_zeros=True)
+
+
 def _smoothstep(u):
     u = jnp.clip(u, 0.0, 1.0)
     return u * u * (3.0 - 2.0 * u)
@@ -198,21 +256,9 @@ def element_coefficients(alpha_deg, sin_alpha, cos_alpha, deflection, table: Tab
     down = jnp.maximum(d, 0.0)
     up = jnp.maximum(-d, 0.0)
 
-    def blended(v):  # (3, K) -> (K,) values at this deflection
-        return v[0] + down * (v[1] - v[0]) + up * (v[2] - v[0])
-
-    cl_v = blended(table.cl[e])
-    cd_v = blended(table.cd[e])
-    ds_l = _slope_changes(knots, cl_v)
-    ds_d = _slope_changes(knots, cd_v)
     xc = jnp.clip(x, table.alpha_min[e], table.alpha_max[e])
-    cl_t = cl_v[0]
-    cd_t = cd_v[0]
-    for k in range(knots.shape[-1] - 1):
-        ramp = jnp.maximum(xc - knots[k], 0.0)
-        cl_t = cl_t + ds_l[k] * ramp
-        cd_t = cd_t + ds_d[k] * ramp
-    cl_t = odd_sign * cl_t
+    cl_t = odd_sign * _blended_lookup(xc, down, up, knots, table.cl[e])
+    cd_t = _blended_lookup(xc, down, up, knots, table.cd[e])
 
     beyond = jnp.maximum(x - table.alpha_max[e], table.alpha_min[e] - x)
     w = _smoothstep(beyond / table.blend_deg[e])

@@ -105,3 +105,40 @@ def test_piecewise_linear_against_numpy_interp(x64):
     x = np.linspace(-5, 9, 1001)
     np.testing.assert_allclose(np.asarray(jf.piecewise_linear(jnp.asarray(x), knots, values)),
                                np.interp(x, knots, values), atol=1e-12)
+
+
+def test_lookup_custom_jvp_matches_finite_differences_and_autodiff(x64):
+    """The table lookup's hand-written JVP against central differences and against JAX differentiating
+    the formula, for every tangent direction (angle, flap down/up, table values, breakpoints)."""
+    from jaxflight.tables import _blended_lookup
+
+    tab = jf.bourg().tables
+    rng = np.random.default_rng(3)
+    for e in (0, 4, 6):  # a wing panel (flap), the elevator, the fin
+        knots, rows = tab.knots[e], tab.cl[e]
+        lo, hi = float(tab.alpha_min[e]), float(tab.alpha_max[e])
+        for _ in range(20):
+            xc = rng.uniform(lo, hi)
+            d = rng.uniform(-1, 1)
+            primals = (jnp.asarray(xc), jnp.asarray(max(d, 0.0)), jnp.asarray(max(-d, 0.0)), knots, rows)
+            tangents = (1.0, 0.7, -0.4, 0.0 * knots, jnp.asarray(rng.standard_normal(rows.shape)))
+            tangents = tuple(jnp.asarray(t, jnp.float64) for t in tangents)
+            _, custom = jax.jvp(_blended_lookup, primals, tangents)
+            _, formula = jax.jvp(_blended_lookup.fun, primals, tangents)
+            h = 1e-6
+            plus = _blended_lookup(*(p + h * t for p, t in zip(primals, tangents)))
+            minus = _blended_lookup(*(p - h * t for p, t in zip(primals, tangents)))
+            central = (plus - minus) / (2 * h)
+            np.testing.assert_allclose(float(custom), float(formula), rtol=1e-12, atol=1e-12)
+            if min(abs(xc - k) for k in np.asarray(knots)) > 1e-3:  # central differences straddle no kink
+                np.testing.assert_allclose(float(custom), float(central), rtol=1e-6, atol=1e-8)
+            # breakpoint tangents take the fallback (the formula's derivative)
+            with_knots = tangents[:3] + (jnp.asarray(rng.standard_normal(knots.shape)),) + tangents[4:]
+            _, custom_k = jax.jvp(_blended_lookup, primals, with_knots)
+            _, formula_k = jax.jvp(_blended_lookup.fun, primals, with_knots)
+            np.testing.assert_allclose(float(custom_k), float(formula_k), rtol=1e-12, atol=1e-12)
+    # reverse mode with only the angle and the flap differentiated (the rollout-gradient case)
+    knots, rows = tab.knots[0], tab.cl[0]
+    g = jax.grad(lambda x, dn: _blended_lookup(x, dn, 0.0, knots, rows), argnums=(0, 1))(5.3, 0.2)
+    g_ref = jax.grad(lambda x, dn: _blended_lookup.fun(x, dn, 0.0, knots, rows), argnums=(0, 1))(5.3, 0.2)
+    np.testing.assert_allclose(np.asarray(g), np.asarray(g_ref), rtol=1e-12)
