@@ -166,11 +166,7 @@ def piecewise_linear(x, knots, values):
     knots = jnp.asarray(knots)
     values = jnp.asarray(values)
     x = jnp.clip(x, knots[0], knots[-1])
-    ds = _slope_changes(knots, values)
-    out = values[0] + jnp.zeros_like(x)
-    for k in range(knots.shape[-1] - 1):
-        out = out + ds[k] * jnp.maximum(x - knots[k], 0.0)
-    return out
+    return _ramp_sum(x, knots, values) + jnp.zeros_like(x)
 
 
 def _ramp_sum(xc, knots, values):
