@@ -17,12 +17,13 @@ import os
 
 import jax
 
+_EMITTER_OPTION = "xla_cpu_use_fusion_emitters"
 #: What the solvers' top-level jits ask for, where this XLA accepts it.
-SOLVER_COMPILER_OPTIONS = {"xla_cpu_use_fusion_emitters": False}
+SOLVER_COMPILER_OPTIONS = {_EMITTER_OPTION: False}
 _accepted_options = None
 
 #: The same choice for every compilation of a process (notebooks, the test suite).
-CLASSIC_EMITTERS_FLAG = "--xla_cpu_use_fusion_emitters=false"
+CLASSIC_EMITTERS_FLAG = f"--{_EMITTER_OPTION}=false"
 
 
 def xla_has_classic_emitters() -> bool:
@@ -44,7 +45,7 @@ def use_classic_cpu_emitters() -> bool:
     the classic emitters are in force.
     """
     flags = os.environ.get("XLA_FLAGS", "")
-    if "xla_cpu_use_fusion_emitters" not in flags and xla_has_classic_emitters():
+    if _EMITTER_OPTION not in flags and xla_has_classic_emitters():
         os.environ["XLA_FLAGS"] = f"{flags} {CLASSIC_EMITTERS_FLAG}".strip()
     return CLASSIC_EMITTERS_FLAG.lstrip("-") in os.environ.get("XLA_FLAGS", "")
 

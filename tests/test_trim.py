@@ -174,7 +174,7 @@ def test_agrees_with_scipy_root(aircraft):
         kw = {k: jnp.asarray(val) for k, val in kw.items()}
         fun = lambda x, kw=kw, mode=mode: np.asarray(residual(jnp.asarray(x), mode=mode, **kw))
         sol = scipy.optimize.root(fun, [0.03, 0.0, 0.3, 0.0, 0.0, 0.0, guess], method="hybr",
-                                  options=dict(xtol=1e-14, maxfev=4000))
+                                  options={"xtol": 1e-14, "maxfev": 4000})
         assert np.max(np.abs(sol.fun)) < 1e-9, (sol.message, sol.fun)
         np.testing.assert_allclose(x_ours, sol.x, rtol=0, atol=1e-6)
         # and our answer zeroes the residual too
