@@ -21,15 +21,19 @@ element's normal, and in reverse or inverted flight (double-where guards).
 
 from __future__ import annotations
 
+import functools
 import math
+from typing import NamedTuple
 
+import jax
 import jax.numpy as jnp
+from jax.custom_derivatives import SymbolicZero
 
 from jaxflight.core import vecmath as m
 from jaxflight.core.aircraft import Aircraft
 from jaxflight.environment.atmosphere import SEA_LEVEL_DENSITY
 from jaxflight.core.state import Controls
-from jaxflight.core.tables import element_coefficients
+from jaxflight.core.tables import TableArrays, coefficients
 
 _RAD2DEG = 180.0 / math.pi
 _TINY_SPEED2 = 1e-12  # [m^2/s^2] below this an element feels no air
@@ -54,6 +58,134 @@ def thrust_force(aircraft: Aircraft, throttle, density):
     return jnp.clip(throttle, 0.0, 1.0) * aircraft.max_thrust * lapse
 
 
+class ElementParams(NamedTuple):
+    """What the element loads read of each element; leaves (E, ...) for all elements, (...) for one.
+
+    Built by ``element_params`` from an ``Aircraft``. One element's data is
+    ``element_view(params, e)`` (static e); the vectorised formulation maps over
+    the leading axis. Add a per-element input (a dispersion's C_L scale, an
+    aspect ratio for induced drag) as a field here, fill it in
+    ``element_params`` and read it in ``element_loads``: the forward kernel and
+    the derivative rule both follow.
+
+    Fields:
+      r: (E, 3) position relative to the CG, body frame [m].
+      normal0, chord0: (E, 3) unit normal and chord direction before any
+        control rotation, body frame.
+      incidence_mix: (E, 4) rotation per unit control [rad]; deflection_mix: (E, 4).
+      area: (E,) [m^2].
+      table: ``TableArrays`` rows of the element.
+      stall_alpha: (E, 2) [deg]; stall_check: (E,) 1.0 for stall-watched elements.
+    """
+
+    r: jax.Array
+    normal0: jax.Array
+    chord0: jax.Array
+    incidence_mix: jax.Array
+    deflection_mix: jax.Array
+    area: jax.Array
+    table: TableArrays
+    stall_alpha: jax.Array
+    stall_check: jax.Array
+
+
+def element_params(aircraft: Aircraft) -> ElementParams:
+    """The per-element inputs of the loads, (E, ...) leaves, from ``aircraft``."""
+    normal0, chord0 = aircraft.element_axes()
+    return ElementParams(r=aircraft.r, normal0=normal0, chord0=chord0, incidence_mix=aircraft.incidence_mix,
+                         deflection_mix=aircraft.deflection_mix, area=aircraft.area, table=aircraft.tables,
+                         stall_alpha=aircraft.stall_alpha, stall_check=aircraft.stall_check)
+
+
+def element_view(params: ElementParams, e: int) -> ElementParams:
+    """Element ``e`` (static) of ``params``: every leaf indexed along its leading axis."""
+    return jax.tree_util.tree_map(lambda x: x[e], params)
+
+
+def element_kinematics(el: ElementParams, v_air: m.Vec, omega: m.Vec, surfaces: tuple):
+    """The local flow inputs of ONE element, linear in the flight condition.
+
+    Returns:
+      v: 3-tuple, the element's air velocity v_air + omega x r, body frame [m/s];
+      turn: () rotation of its normal towards its chord by the controls [rad];
+      deflection: () flap deflection (unclipped mix of the controls).
+    """
+    r = m.unstack(el.r)
+    v = m.add(v_air, m.cross(omega, r))
+    turn = sum(el.incidence_mix[j] * surfaces[j] for j in range(len(surfaces)))
+    deflection = sum(el.deflection_mix[j] * surfaces[j] for j in range(len(surfaces)))
+    return v, turn, deflection
+
+
+def element_aero(el: ElementParams, v: m.Vec, turn, deflection, density):
+    """Aerodynamic force of ONE element from its local flow (the seed's method, steps 2-5).
+
+    Args:
+      el: one element's ``ElementParams``.
+      v: 3-tuple, the element's air velocity, body frame [m/s].
+      turn: () control rotation of the normal [rad]; deflection: () flap deflection.
+      density: () [kg/m^3].
+    Returns:
+      force: 3-tuple, body frame [N]; alpha: () angle of attack [deg];
+      stall: () bool, stall-watched and beyond its critical angles.
+    """
+    cos_t, sin_t = jnp.cos(turn), jnp.sin(turn)
+    n0, c0 = m.unstack(el.normal0), m.unstack(el.chord0)
+    n = m.add(m.scale(cos_t, n0), m.scale(sin_t, c0))
+    c = m.add(m.scale(cos_t, c0), m.scale(-sin_t, n0))
+
+    un, uc, v2 = m.dot(v, n), m.dot(v, c), m.dot(v, v)
+    # Direction of the flow in the element's (chord, normal) plane. Below the loads' threshold
+    # the components are scaled up first (2^40), so that the reported angle stays the true
+    # atan2 down to ~1e-30 m/s at the price of a select, not of a second square root.
+    has_plane = un * un + uc * uc > _TINY_SPEED2
+    scale = jnp.where(has_plane, 1.0, 2.0**40)
+    un_s, uc_s = un * scale, uc * scale
+    plane2 = un_s * un_s + uc_s * uc_s
+    nonzero = plane2 > 0.0
+    inv_plane = jnp.where(nonzero, m.rsqrt(jnp.where(nonzero, plane2, 1.0)), 0.0)
+    sin_dir, cos_dir = -un_s * inv_plane, jnp.where(nonzero, uc_s * inv_plane, 1.0)
+    alpha = m.unit_angle(sin_dir, cos_dir, -un, uc) * _RAD2DEG
+    sin_a, cos_a = jnp.where(has_plane, sin_dir, 0.0), jnp.where(has_plane, cos_dir, 1.0)
+
+    cl, cd = coefficients(alpha, sin_a, cos_a, deflection, el.table)
+
+    has_v = v2 > _TINY_SPEED2
+    speed = jnp.where(has_v, v2 * m.rsqrt(jnp.where(has_v, v2, 1.0)), 0.0)
+    # |V^2 n - (v.n) v| = V * w with w^2 = V^2 - (v.n)^2; dividing by w makes its length V.
+    w2 = v2 - un * un
+    has_w = w2 > _TINY_SPEED2
+    inv_w = jnp.where(has_w, m.rsqrt(jnp.where(has_w, w2, 1.0)), 0.0)
+    half_rho_s_v = 0.5 * density * el.area * speed
+    lift_scale = half_rho_s_v * cl * inv_w
+    drag_scale = half_rho_s_v * cd
+    f = tuple(lift_scale * (v2 * n[i] - un * v[i]) - drag_scale * v[i] for i in range(3))
+
+    lo, hi = el.stall_alpha[0], el.stall_alpha[1]
+    beyond = (alpha > hi) | (alpha < lo)
+    stall = (el.stall_check > 0.5) & beyond & (speed > 0.0)
+    return f, alpha, stall
+
+
+def element_loads(el: ElementParams, v_air: m.Vec, omega: m.Vec, surfaces: tuple, density):
+    """Force and moment of ONE element (the seed's per-element method; see the module docstring).
+
+    Args:
+      el: one element's ``ElementParams`` (leaves without the E axis).
+      v_air: body-frame velocity of the CG relative to the air, 3-tuple [m/s].
+      omega: body angular velocity, 3-tuple [rad/s].
+      surfaces: clipped (aileron, elevator, rudder, flap), 4-tuple.
+      density: () air density [kg/m^3].
+    Returns:
+      force: 3-tuple, body frame [N]; moment: 3-tuple about the CG [N m];
+      alpha: () angle of attack [deg]; stall: () bool, stall-watched and beyond
+      its critical angles.
+    """
+    v, turn, deflection = element_kinematics(el, v_air, omega, surfaces)
+    f, alpha, stall = element_aero(el, v, turn, deflection, density)
+    return f, m.cross(m.unstack(el.r), f), alpha, stall
+
+
 def body_loads(aircraft: Aircraft, v_air: m.Vec, omega: m.Vec, controls: Controls, density):
     """Aerodynamic plus thrust force and moment in the body frame, for one aircraft.
 
@@ -68,60 +200,18 @@ def body_loads(aircraft: Aircraft, v_air: m.Vec, omega: m.Vec, controls: Control
       moment: 3-tuple, body frame, about the CG [N m];
       stall: () bool, any stall-watched element beyond its critical angle;
       alpha_deg: list of E () angles of attack [deg].
+
+    Derivatives: the value is the element loop unrolled into a few fused
+    kernels (``summed_element_loads``); its derivative, forward and reverse,
+    is that of the same per-element function vectorised over the elements
+    (a custom JVP; see docs/gradients.md).
     """
     u = clipped_controls(controls)
     surfaces = (u.aileron, u.elevator, u.rudder, u.flap)
-    normal0, chord0 = aircraft.element_axes()
-    force = (thrust_force(aircraft, u.throttle, density), 0.0, 0.0)
-    moment = (0.0, 0.0, 0.0)
-    stall = jnp.asarray(False)
-    alphas = []
-    for e in range(aircraft.num_elements):
-        r = m.unstack(aircraft.r[e])
-        v = m.add(v_air, m.cross(omega, r))
-        turn = sum(aircraft.incidence_mix[e, j] * surfaces[j] for j in range(len(surfaces)))
-        cos_t, sin_t = jnp.cos(turn), jnp.sin(turn)
-        n0, c0 = m.unstack(normal0[e]), m.unstack(chord0[e])
-        n = m.add(m.scale(cos_t, n0), m.scale(sin_t, c0))
-        c = m.add(m.scale(cos_t, c0), m.scale(-sin_t, n0))
-
-        un, uc, v2 = m.dot(v, n), m.dot(v, c), m.dot(v, v)
-        # Direction of the flow in the element's (chord, normal) plane. Below the loads' threshold
-        # the components are scaled up first (2^40), so that the reported angle stays the true
-        # atan2 down to ~1e-30 m/s at the price of a select, not of a second square root.
-        has_plane = un * un + uc * uc > _TINY_SPEED2
-        scale = jnp.where(has_plane, 1.0, 2.0**40)
-        un_s, uc_s = un * scale, uc * scale
-        plane2 = un_s * un_s + uc_s * uc_s
-        nonzero = plane2 > 0.0
-        inv_plane = jnp.where(nonzero, m.rsqrt(jnp.where(nonzero, plane2, 1.0)), 0.0)
-        sin_dir, cos_dir = -un_s * inv_plane, jnp.where(nonzero, uc_s * inv_plane, 1.0)
-        alpha = m.unit_angle(sin_dir, cos_dir, -un, uc) * _RAD2DEG
-        sin_a, cos_a = jnp.where(has_plane, sin_dir, 0.0), jnp.where(has_plane, cos_dir, 1.0)
-        alphas.append(alpha)
-
-        deflection = sum(aircraft.deflection_mix[e, j] * surfaces[j] for j in range(len(surfaces)))
-        cl, cd = element_coefficients(alpha, sin_a, cos_a, deflection, aircraft.tables, e)
-
-        has_v = v2 > _TINY_SPEED2
-        speed = jnp.where(has_v, v2 * m.rsqrt(jnp.where(has_v, v2, 1.0)), 0.0)
-        # |V^2 n - (v.n) v| = V * w with w^2 = V^2 - (v.n)^2; dividing by w makes its length V.
-        w2 = v2 - un * un
-        has_w = w2 > _TINY_SPEED2
-        inv_w = jnp.where(has_w, m.rsqrt(jnp.where(has_w, w2, 1.0)), 0.0)
-        half_rho_s_v = 0.5 * density * aircraft.area[e] * speed
-        lift_scale = half_rho_s_v * cl * inv_w
-        drag_scale = half_rho_s_v * cd
-        f = tuple(lift_scale * (v2 * n[i] - un * v[i]) - drag_scale * v[i] for i in range(3))
-        force = m.add(force, f)
-        moment = m.add(moment, m.cross(r, f))
-
-        lo, hi = aircraft.stall_alpha[e, 0], aircraft.stall_alpha[e, 1]
-        beyond = (alpha > hi) | (alpha < lo)
-        stall = stall | ((aircraft.stall_check[e] > 0.5) & beyond & (speed > 0.0))
-        if (e + 1) % _ELEMENTS_PER_KERNEL == 0 or e + 1 == aircraft.num_elements:
-            force, moment, stall, alphas = _materialize_loads(force, moment, stall, alphas)
-    return force, moment, stall, alphas
+    force0 = (thrust_force(aircraft, u.throttle, density), 0.0, 0.0)
+    force, moment, alphas, stall = summed_element_loads(element_params(aircraft), v_air, omega, surfaces, density,
+                                                        force0)
+    return force, moment, stall > 0.5, alphas
 
 
 # Elements per XLA kernel. Each group's partial sums (and angles, stall flag) are computed in
@@ -136,3 +226,249 @@ def _materialize_loads(force, moment, stall, alphas):
     dtype = jnp.result_type(*force, *moment)
     out = m.materialize(*force, *moment, *alphas, stall.astype(dtype))
     return out[0:3], out[3:6], out[-1] > 0.5, list(out[6:-1])
+
+
+def _unrolled_element_sum(params: ElementParams, v_air, omega, surfaces, density, force0):
+    """The element loop unrolled (E static), summed in element order, in kernels of 4 elements."""
+    num = params.area.shape[0]
+    force, moment = force0, (0.0, 0.0, 0.0)
+    stall = jnp.asarray(False)
+    alphas = []
+    for e in range(num):
+        f, mo, alpha, st = element_loads(element_view(params, e), v_air, omega, surfaces, density)
+        force, moment = m.add(force, f), m.add(moment, mo)
+        stall = stall | st
+        alphas.append(alpha)
+        if (e + 1) % _ELEMENTS_PER_KERNEL == 0 or e + 1 == num:
+            force, moment, stall, alphas = _materialize_loads(force, moment, stall, alphas)
+    return force, moment, alphas, stall
+
+
+def vectorised_element_sum(params: ElementParams, v_air, omega, surfaces, density, force0):
+    """The same sums as ``summed_element_loads``, computed on (E,) arrays (``vmap`` over elements).
+
+    The formulation the derivative rule differentiates: one graph of E-wide
+    operations instead of E unrolled scalar graphs (small, and fast to compile).
+    Returns (force 3-tuple, moment 3-tuple, alphas list of E (), stall () float).
+    """
+    return _vectorised(params, _per_element((v_air, omega, surfaces, density), params), force0)
+
+
+def _per_element(condition, params: ElementParams):
+    """The flight condition (v_air, omega, surfaces, density) broadcast over the E elements."""
+    num = params.area.shape[0]
+    return jax.tree_util.tree_map(lambda x: jnp.broadcast_to(x, (num,) + jnp.shape(x)), condition)
+
+
+def sum_over_elements(*arrays):
+    """Sums over the leading (element) axis of several (E, ...) arrays of one shape, as one reduction.
+
+    Stacked and reduced once: XLA:CPU then runs one kernel instead of one per
+    sum (at N = 256 a kernel costs about 1 us whatever it does).
+    """
+    stacked = jnp.stack(jnp.broadcast_arrays(*arrays), axis=0)
+    return m.unstack_axis(jnp.sum(stacked, axis=1), 0)
+
+
+def _vectorised(params: ElementParams, condition_e, force0):
+    f, mo, alpha, st = jax.vmap(element_loads)(params, *condition_e)
+    # Per-element results computed in one kernel, which the sums over the elements read (else
+    # each of the six sums recomputes all the per-element aerodynamics).
+    dtype = jnp.result_type(*f)
+    out = m.materialize(*f, *mo, alpha, st.astype(dtype))
+    sums = sum_over_elements(*out[:6])
+    force = tuple(f0 + fi for f0, fi in zip(force0, sums[:3]))
+    return force, sums[3:6], [out[6][e] for e in range(params.area.shape[0])], jnp.max(out[7], axis=0)
+
+
+@jax.custom_jvp
+def summed_element_loads(params: ElementParams, v_air, omega, surfaces, density, force0):
+    """Sum of ``element_loads`` over all elements, plus ``force0`` (thrust).
+
+    Args:
+      params: ``ElementParams`` with leading axis E.
+      v_air, omega: 3-tuples [m/s], [rad/s]; surfaces: 4-tuple (clipped);
+      density: () [kg/m^3]; force0: 3-tuple added to the force [N].
+    Returns:
+      force (3-tuple) [N], moment (3-tuple) [N m], alphas (list of E () [deg]),
+      stall (() float: 1.0 if any stall-watched element is beyond its critical angle).
+
+    The value is the unrolled kernel. The derivative (a custom JVP, so forward
+    and reverse mode) comes from the element-vectorised formulation
+    (``vectorised_element_sum``), and so does the value under differentiation
+    (equal to rounding). Two paths, chosen at trace time by which inputs carry
+    a tangent:
+
+    * only the flight condition (v_air, omega, surfaces, density; the rollout
+      and trim case): the Jacobian of the force and moment with respect to the
+      condition, (6, up to 11), assembled from each element's Jacobian with
+      respect to its local flow (``element_aero`` by forward mode in at most 6
+      directions) and summed over the elements; the tangent is that matrix
+      times the condition's tangent. Reverse mode transposes only that small
+      product; forward mode with many tangents (``jacfwd``) reuses the matrix;
+    * any element parameter (fitting): ``jax.jvp`` of the vectorised formulation.
+    """
+    out = _unrolled_element_sum(params, v_air, omega, surfaces, density, force0)
+    dtype = jnp.result_type(*out[0], *out[1])
+    return out[0], out[1], out[2], out[3].astype(dtype)
+
+
+def _is_zero(t) -> bool:
+    return isinstance(t, SymbolicZero)
+
+
+def _instantiate(t, like):
+    return jnp.zeros(jnp.shape(like), jnp.result_type(like)) if _is_zero(t) else jnp.asarray(t, jnp.result_type(like))
+
+
+def _summed_element_loads_jvp(primals, tangents):
+    params, v_air, omega, surfaces, density, force0 = primals
+    t_params, t_v, t_w, t_s, t_rho, t_f0 = tangents
+    condition_t = (t_v, t_w, t_s, t_rho)
+    has = lambda tree: any(not _is_zero(t) for t in jax.tree_util.tree_leaves(tree, is_leaf=_is_zero))
+    if has(t_params):
+        return _generic_jvp(primals, tangents)
+    active = tuple(has(t) for t in condition_t)
+    if not any(active):
+        out = summed_element_loads(*primals)
+        zeros = jax.tree_util.tree_map(jnp.zeros_like, out)
+        return out, (tuple(_instantiate(t, f) for t, f in zip(t_f0, out[0])), *zeros[1:])
+    return _condition_jvp(params, (v_air, omega, surfaces, density), force0, condition_t, t_f0, active)
+
+
+def _generic_jvp(primals, tangents):
+    """``jax.jvp`` of the vectorised formulation, restricted to the inputs that carry a tangent."""
+    params, v_air, omega, surfaces, density, force0 = primals
+    t_params, t_v, t_w, t_s, t_rho, t_f0 = tangents
+    condition_e = _per_element((v_air, omega, surfaces, density), params)
+    leaves, tree = jax.tree_util.tree_flatten((params, condition_e, force0))
+    # tangents of the broadcast condition: broadcast likewise (symbolic zeros stay zero)
+    t_condition = jax.tree_util.tree_map(lambda t, x: t if _is_zero(t) else jnp.broadcast_to(t, x.shape),
+                                         (t_v, t_w, t_s, t_rho), condition_e, is_leaf=_is_zero)
+    t_leaves = jax.tree_util.tree_leaves((t_params, t_condition, t_f0), is_leaf=_is_zero)
+    active = [i for i, t in enumerate(t_leaves) if not _is_zero(t)]
+
+    def restricted(*values):
+        full = list(leaves)
+        for i, v in zip(active, values):
+            full[i] = v
+        return _vectorised(*jax.tree_util.tree_unflatten(tree, full))
+
+    primal, tangent = jax.jvp(restricted, tuple(leaves[i] for i in active),
+                              tuple(_instantiate(t_leaves[i], leaves[i]) for i in active))
+    stall = jax.lax.stop_gradient(primal[3])
+    return (*primal[:3], stall), (*tangent[:3], jnp.zeros_like(stall))
+
+
+def _local_jacobian(el: ElementParams, condition, active):
+    """One element: its force and angle, and their derivatives along each active local direction.
+
+    ``active`` (static): which of (v_air, omega, surfaces, density) carry a
+    tangent. Local directions: the three components of the element's air
+    velocity (if v_air or omega is active), its control rotation and flap
+    deflection (surfaces), the density. Each is one ``jax.jvp`` of
+    ``element_aero`` with only that input varied, so only the operations that
+    depend on it are differentiated (XLA shares the value between them).
+
+    Returns (f 3-tuple, alpha, stall, columns): columns is a list of
+    (df 3-tuple, dalpha) in the order v_x, v_y, v_z, turn, deflection, density
+    (the inactive ones left out).
+    """
+    v_air, omega, surfaces, density = condition
+    v, turn, deflection = element_kinematics(el, v_air, omega, surfaces)
+    inputs = [*v, turn, deflection, density]
+
+    def aero(*x):
+        f, alpha, _ = element_aero(el, tuple(x[:3]), x[3], x[4], x[5])
+        return f, alpha
+
+    f, alpha, stall = element_aero(el, tuple(inputs[:3]), inputs[3], inputs[4], inputs[5])
+    wanted = [active[0] or active[1]] * 3 + [active[2]] * 2 + [active[3]]
+    columns = []
+    for k, want in enumerate(wanted):
+        if want:
+            def along(x, k=k):
+                return aero(*inputs[:k], x, *inputs[k + 1:])
+            x = jnp.asarray(inputs[k], jnp.result_type(*f))
+            columns.append(jax.jvp(along, (x,), (jnp.ones_like(x),))[1])
+    return f, alpha, stall, columns
+
+
+def _condition_jvp(params: ElementParams, condition, force0, condition_t, t_f0, active):
+    """The JVP through the Jacobian with respect to the flight condition (see ``summed_element_loads``)."""
+    num = params.area.shape[0]
+    local = functools.partial(_local_jacobian, active=active)
+    f, alpha, stall, columns = jax.vmap(local, in_axes=(0, None))(params, condition)
+    dtype = jnp.result_type(*f)
+    # every per-element value in one kernel (read by the sums below and the alpha tangents)
+    flat = [*f, alpha, stall.astype(dtype)] + [c for df, da in columns for c in (*df, da)]
+    flat = m.materialize(*flat)
+    f, alpha, stall = flat[0:3], flat[3], flat[4]
+    columns = [(flat[5 + 4 * k:8 + 4 * k], flat[8 + 4 * k]) for k in range(len(columns))]
+    cols = iter(columns)
+    dv = [next(cols) for _ in range(3)] if active[0] or active[1] else None
+    dturn, ddefl = (next(cols), next(cols)) if active[2] else (None, None)
+    drho = next(cols) if active[3] else None
+
+    # Per element, d(force)/d(condition input j): columns (3-tuples of (E,)), in the order of
+    # the active inputs: v_air x, y, z; omega x, y, z; the 4 surfaces; density.
+    r = m.unstack(params.r)
+    df_inputs = []
+    if active[0]:
+        df_inputs += [dv[k][0] for k in range(3)]
+    if active[1]:
+        for k in range(3):  # d v_e / d omega_k = e_k x r_e
+            axis = tuple(1.0 if i == k else 0.0 for i in range(3))
+            dve = m.cross(axis, r)
+            df_inputs.append(tuple(sum(dv[i][0][c] * dve[i] for i in range(3)) for c in range(3)))
+    if active[2]:
+        for j in range(len(condition[2])):
+            imix, dmix = params.incidence_mix[:, j], params.deflection_mix[:, j]
+            df_inputs.append(tuple(dturn[0][c] * imix + ddefl[0][c] * dmix for c in range(3)))
+    if active[3]:
+        df_inputs.append(drho[0])
+    dm_inputs = [m.cross(r, df) for df in df_inputs]
+    # the value and the Jacobian, all sums over the elements in one reduction
+    sums = sum_over_elements(*f, *m.cross(r, f), *(c for df, dm in zip(df_inputs, dm_inputs) for c in (*df, *dm)))
+    force = tuple(f0 + s for f0, s in zip(force0, sums[:3]))
+    moment = sums[3:6]
+    jac = [sums[6 + 6 * j:12 + 6 * j] for j in range(len(df_inputs))]  # per input j: (dF 3, dM 3)
+
+    # the tangent: the Jacobian times the condition's tangent
+    t_v, t_w, t_s, t_rho = condition_t
+    t_in = []
+    if active[0]:
+        t_in += [_instantiate(t, x) for t, x in zip(t_v, condition[0])]
+    if active[1]:
+        t_in += [_instantiate(t, x) for t, x in zip(t_w, condition[1])]
+    if active[2]:
+        t_in += [_instantiate(t, x) for t, x in zip(t_s, condition[2])]
+    if active[3]:
+        t_in.append(_instantiate(t_rho, condition[3]))
+    d_out = [sum(jac[j][c] * t_in[j] for j in range(len(t_in))) for c in range(6)]
+    d_force = tuple(_instantiate(t, fc) + d for t, fc, d in zip(t_f0, force, d_out[:3]))
+    d_moment = tuple(d_out[3:6])
+
+    # the angles' tangents, per element (linear in the condition's tangent)
+    d_alpha = jnp.zeros_like(alpha)
+    if active[0] or active[1]:
+        dve = tuple(jnp.broadcast_to(t_in[c], (num,)) if active[0] else 0.0 for c in range(3))
+        if active[1]:
+            k0 = 3 if active[0] else 0
+            dve = m.add(dve, m.cross(tuple(t_in[k0 + k] for k in range(3)), r))
+        d_alpha = d_alpha + sum(dv[k][1] * dve[k] for k in range(3))
+    if active[2]:
+        k0 = (3 if active[0] else 0) + (3 if active[1] else 0)
+        ds = t_in[k0:k0 + len(condition[2])]
+        d_turn = sum(params.incidence_mix[:, j] * ds[j] for j in range(len(ds)))
+        d_defl = sum(params.deflection_mix[:, j] * ds[j] for j in range(len(ds)))
+        d_alpha = d_alpha + dturn[1] * d_turn + ddefl[1] * d_defl
+    if active[3]:
+        d_alpha = d_alpha + drho[1] * t_in[-1]
+    alphas = [alpha[e] for e in range(num)]
+    d_alphas = [d_alpha[e] for e in range(num)]
+    stall = jax.lax.stop_gradient(jnp.max(stall, axis=0))
+    return (force, moment, alphas, stall), (d_force, d_moment, d_alphas, jnp.zeros_like(stall))
+
+
+summed_element_loads.defjvp(_summed_element_loads_jvp, symbolic_zeros=True)

@@ -33,9 +33,17 @@ class Flat(NamedTuple):
 
 
 def flatten_state(state: State) -> Flat:
-    q = state.quaternion
-    return Flat(m.unstack(state.position), m.unstack(state.velocity),
-                (q[..., 0], q[..., 1], q[..., 2], q[..., 3]), m.unstack(state.angular_velocity))
+    """The 13 components of ``state`` as a ``Flat`` tuple of (...) arrays.
+
+    The components pass through one ``materialize``: in reverse mode its
+    transpose computes their 13 cotangents in one kernel, which the stacking
+    into ``State`` arrays then reads; without it XLA:CPU fuses the whole
+    backward step into the concatenate, once per output component.
+    """
+    parts = (*m.unstack(state.position), *m.unstack(state.velocity), *m.unstack(state.quaternion),
+             *m.unstack(state.angular_velocity))
+    parts = m.materialize(*parts)
+    return Flat(parts[0:3], parts[3:6], parts[6:10], parts[10:13])
 
 
 def unflatten_state(flat: Flat, status) -> State:

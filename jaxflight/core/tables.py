@@ -231,20 +231,25 @@ def _smoothstep(u):
 
 
 def element_coefficients(alpha_deg, sin_alpha, cos_alpha, deflection, table: TableArrays, e: int):
-    """C_L and C_D of element ``e`` at one angle of attack and deflection.
+    """C_L and C_D of element ``e`` (static index) of ``table``: ``coefficients`` of its rows."""
+    return coefficients(alpha_deg, sin_alpha, cos_alpha, deflection, jax.tree_util.tree_map(lambda x: x[e], table))
+
+
+def coefficients(alpha_deg, sin_alpha, cos_alpha, deflection, table: TableArrays):
+    """C_L and C_D of one element at one angle of attack and deflection.
 
     Args:
       alpha_deg: () angle of attack in (-180, 180] [deg].
       sin_alpha, cos_alpha: () its sine and cosine (passed in: the caller has
         them from the velocity components, and trig would cost a libm call).
       deflection: () flap deflection, clipped to [-1, 1] (+1 = down table).
-      table: the aircraft's ``TableArrays``.
-      e: static element index.
+      table: one element's ``TableArrays`` row: knots (K,), cl and cd (3, K),
+        the rest ().
     Returns:
       (cl, cd): two () arrays.
     """
-    knots = table.knots[e]
-    symmetric = table.symmetric[e]
+    knots = table.knots
+    symmetric = table.symmetric
     x = alpha_deg + symmetric * (jnp.abs(alpha_deg) - alpha_deg)
     odd_sign = 1.0 + symmetric * (jnp.where(alpha_deg < 0.0, -1.0, 1.0) - 1.0)
 
@@ -252,19 +257,19 @@ def element_coefficients(alpha_deg, sin_alpha, cos_alpha, deflection, table: Tab
     down = jnp.maximum(d, 0.0)
     up = jnp.maximum(-d, 0.0)
 
-    xc = jnp.clip(x, table.alpha_min[e], table.alpha_max[e])
-    cl_t = odd_sign * _blended_lookup(xc, down, up, knots, table.cl[e])
-    cd_t = _blended_lookup(xc, down, up, knots, table.cd[e])
+    xc = jnp.clip(x, table.alpha_min, table.alpha_max)
+    cl_t = odd_sign * _blended_lookup(xc, down, up, knots, table.cl)
+    cd_t = _blended_lookup(xc, down, up, knots, table.cd)
 
-    beyond = jnp.maximum(x - table.alpha_max[e], table.alpha_min[e] - x)
-    w = _smoothstep(beyond / table.blend_deg[e])
-    cd90 = table.cd90[e]
+    beyond = jnp.maximum(x - table.alpha_max, table.alpha_min - x)
+    w = _smoothstep(beyond / table.blend_deg)
+    cd90 = table.cd90
     cl_plate = cd90 * sin_alpha * cos_alpha
-    cd_plate = table.cd0_plate[e] + cd90 * sin_alpha * sin_alpha
+    cd_plate = table.cd0_plate + cd90 * sin_alpha * sin_alpha
     cl = cl_t + w * (cl_plate - cl_t)
     cd = cd_t + w * (cd_plate - cd_t)
 
-    outside = (beyond > 0.0) & (table.seed_cliff[e] > 0.5)
+    outside = (beyond > 0.0) & (table.seed_cliff > 0.5)
     cl = jnp.where(outside, SEED_CLIFF_CL, cl)
     cd = jnp.where(outside, SEED_CLIFF_CD, cd)
     return cl, cd

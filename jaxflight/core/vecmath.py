@@ -10,8 +10,10 @@ from __future__ import annotations
 import math
 
 import jax
+import jax.extend
 import jax.numpy as jnp
 from jax import lax
+from jax.interpreters import ad, batching, mlir
 
 Vec = tuple  # (x, y, z), each an array of the same shape
 
@@ -33,8 +35,23 @@ def scale(s, a: Vec) -> Vec:
 
 
 def unstack(v) -> Vec:
-    """(..., 3) array -> tuple of three (...) arrays."""
-    return (v[..., 0], v[..., 1], v[..., 2])
+    """(..., k) array -> tuple of its k components (...) (k = 3 for a vector).
+
+    Written with ``lax.split`` (XLA slices, as indexing would be) because its
+    transpose is a concatenate: the transpose of three indexings is a sum of
+    three pads, which XLA:CPU fuses with the cotangents' producers into a loop
+    that recomputes them for every output element (a reverse-mode step took
+    26 ms instead of 0.35 ms at N = 256).
+    """
+    return unstack_axis(v, -1)
+
+
+def unstack_axis(v, axis: int) -> tuple:
+    """The slices of ``v`` along ``axis`` as a tuple (``lax.split``, transposed as a concatenate)."""
+    v = jnp.asarray(v)
+    axis = axis % v.ndim
+    parts = lax.split(v, (1,) * v.shape[axis], axis=axis)
+    return tuple(lax.squeeze(p, (axis,)) for p in parts)
 
 
 def stack(v: Vec):
@@ -203,7 +220,6 @@ def fast_atan2(y, x):
     return _from_first_octant(a * p, ay > ax, x, y)
 
 
-@jax.custom_jvp
 def materialize(*values):
     """The identity on a few float arrays of one shape, computed together in one XLA kernel.
 
@@ -226,23 +242,54 @@ def materialize(*values):
     so sqrt/divide inside the computed values become kernels of their own
     (see ``rsqrt``, which avoids that for float32).
 
-    Gradients pass straight through (the tangents are not materialised).
+    Derivatives: it is a linear primitive, its own JVP and its own transpose.
+    Tangents are materialised together like the values, and so are
+    cotangents in reverse mode: the backward pass gets the same kernel
+    boundaries as the forward one, and placing a ``materialize`` on the
+    inputs of a computation makes the cotangents of those inputs one kernel
+    (see docs/gradients.md). Symbolic-zero tangents stay zero.
+
     Arguments are broadcast to a common shape and floating dtype.
     """
     dtype = jnp.result_type(*values)
     if not jnp.issubdtype(dtype, jnp.floating):
         raise TypeError(f"materialize takes floating arrays, got {dtype}")
     shape = jnp.broadcast_shapes(*(jnp.shape(v) for v in values))
-    lowest = jnp.array(-jnp.inf, dtype)
-    pairs = tuple(jnp.broadcast_to(jnp.asarray(v, dtype), (2,) + shape) for v in values)
-    return tuple(lax.reduce(pairs, (lowest,) * len(values),
-                            lambda a, b: tuple(jnp.maximum(x, y) for x, y in zip(a, b)), (0,)))
+    return tuple(_materialize_p.bind(*(jnp.broadcast_to(jnp.asarray(v, dtype), shape) for v in values)))
 
 
-@materialize.defjvp
-def _materialize_jvp(primals, tangents):
-    out = materialize(*primals)
-    return out, tuple(jnp.broadcast_to(jnp.asarray(t, o.dtype), o.shape) for t, o in zip(tangents, out))
+def _materialize_impl(*values):
+    lowest = jnp.array(-jnp.inf, values[0].dtype)
+    pairs = tuple(jnp.broadcast_to(v, (2,) + v.shape) for v in values)
+    return lax.reduce(pairs, (lowest,) * len(values),
+                      lambda a, b: tuple(jnp.maximum(x, y) for x, y in zip(a, b)), (0,))
+
+
+def _materialize_nonzero(values):
+    """``materialize`` on the entries that are not symbolic zeros (those stay as they are)."""
+    live = [i for i, v in enumerate(values) if type(v) is not ad.Zero]
+    out = list(values)
+    if live:
+        for i, v in zip(live, _materialize_p.bind(*(values[i] for i in live))):
+            out[i] = v
+    return out
+
+
+def _materialize_batch(args, dims):
+    size = next(a.shape[d] for a, d in zip(args, dims) if d is not None)
+    moved = [batching.bdim_at_front(a, d, size) for a, d in zip(args, dims)]
+    return _materialize_p.bind(*moved), (0,) * len(args)
+
+
+_materialize_p = jax.extend.core.Primitive("jaxflight_materialize")
+_materialize_p.multiple_results = True
+_materialize_p.def_impl(_materialize_impl)
+_materialize_p.def_abstract_eval(lambda *avals: list(avals))
+mlir.register_lowering(_materialize_p, mlir.lower_fun(_materialize_impl, multiple_results=True))
+ad.primitive_jvps[_materialize_p] = lambda primals, tangents: (_materialize_p.bind(*primals),
+                                                               _materialize_nonzero(tangents))
+ad.primitive_transposes[_materialize_p] = lambda cts, *args: _materialize_nonzero(cts)
+batching.primitive_batchers[_materialize_p] = _materialize_batch
 
 
 @jax.custom_jvp
