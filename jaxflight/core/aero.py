@@ -261,13 +261,8 @@ def _per_element(condition, params: ElementParams):
 
 
 def sum_over_elements(*arrays):
-    """Sums over the leading (element) axis of several (E, ...) arrays of one shape, as one reduction.
-
-    Stacked and reduced once: XLA:CPU then runs one kernel instead of one per
-    sum (at N = 256 a kernel costs about 1 us whatever it does).
-    """
-    stacked = jnp.stack(jnp.broadcast_arrays(*arrays), axis=0)
-    return m.unstack_axis(jnp.sum(stacked, axis=1), 0)
+    """Sums over the leading (element) axis of several (E, ...) arrays, in one kernel (``vecmath.sum_along``)."""
+    return m.sum_along(0, *arrays)
 
 
 def _vectorised(params: ElementParams, condition_e, force0):
@@ -313,6 +308,9 @@ def summed_element_loads(params: ElementParams, v_air, omega, surfaces, density,
     return out[0], out[1], out[2], out[3].astype(dtype)
 
 
+_FORCE_GENERIC = False  # A/B switch for benchmarks: always take the generic path
+
+
 def _is_zero(t) -> bool:
     return isinstance(t, SymbolicZero)
 
@@ -326,7 +324,7 @@ def _summed_element_loads_jvp(primals, tangents):
     t_params, t_v, t_w, t_s, t_rho, t_f0 = tangents
     condition_t = (t_v, t_w, t_s, t_rho)
     has = lambda tree: any(not _is_zero(t) for t in jax.tree_util.tree_leaves(tree, is_leaf=_is_zero))
-    if has(t_params):
+    if has(t_params) or _FORCE_GENERIC:
         return _generic_jvp(primals, tangents)
     active = tuple(has(t) for t in condition_t)
     if not any(active):
@@ -395,48 +393,37 @@ def _local_jacobian(el: ElementParams, condition, active):
 
 
 def _condition_jvp(params: ElementParams, condition, force0, condition_t, t_f0, active):
-    """The JVP through the Jacobian with respect to the flight condition (see ``summed_element_loads``)."""
+    """The JVP through each element's Jacobian with respect to its local flow (see ``summed_element_loads``).
+
+    Per element e (all elements at once, (E,) arrays), the local tangents are
+    linear in the condition's: dv_e = dv + domega x r_e, dturn_e = sum_j
+    incidence_mix[e, j] ds_j, ddeflection_e likewise, drho; then
+    df_e = J_e (dv_e, dturn_e, ddeflection_e, drho), dm_e = r_e x df_e, and
+    the force and moment tangents are their sums over the elements (one
+    ``sum_along``). In reverse mode the transpose is as small: the
+    cotangents of the E copies of the condition (``spread``) are summed in
+    one kernel.
+    """
     num = params.area.shape[0]
     local = functools.partial(_local_jacobian, active=active)
     f, alpha, stall, columns = jax.vmap(local, in_axes=(0, None))(params, condition)
     dtype = jnp.result_type(*f)
-    # every per-element value in one kernel (read by the sums below and the alpha tangents)
-    flat = [*f, alpha, stall.astype(dtype)] + [c for df, da in columns for c in (*df, da)]
-    flat = m.materialize(*flat)
+    # every per-element value in one kernel (the Jacobian is read by the tangent below)
+    flat = m.materialize(*[*f, alpha, stall.astype(dtype)] + [c for df, da in columns for c in (*df, da)])
     f, alpha, stall = flat[0:3], flat[3], flat[4]
-    columns = [(flat[5 + 4 * k:8 + 4 * k], flat[8 + 4 * k]) for k in range(len(columns))]
-    cols = iter(columns)
-    dv = [next(cols) for _ in range(3)] if active[0] or active[1] else None
-    dturn, ddefl = (next(cols), next(cols)) if active[2] else (None, None)
-    drho = next(cols) if active[3] else None
+    columns = iter([(flat[5 + 4 * k:8 + 4 * k], flat[8 + 4 * k]) for k in range(len(columns))])
+    dv = [next(columns) for _ in range(3)] if active[0] or active[1] else None
+    dturn, ddefl = (next(columns), next(columns)) if active[2] else (None, None)
+    drho = next(columns) if active[3] else None
 
-    # Per element, d(force)/d(condition input j): columns (3-tuples of (E,)), in the order of
-    # the active inputs: v_air x, y, z; omega x, y, z; the 4 surfaces; density.
-    r = m.unstack(params.r)
-    df_inputs = []
-    if active[0]:
-        df_inputs += [dv[k][0] for k in range(3)]
-    if active[1]:
-        for k in range(3):  # d v_e / d omega_k = e_k x r_e
-            axis = tuple(1.0 if i == k else 0.0 for i in range(3))
-            dve = m.cross(axis, r)
-            df_inputs.append(tuple(sum(dv[i][0][c] * dve[i] for i in range(3)) for c in range(3)))
-    if active[2]:
-        for j in range(len(condition[2])):
-            imix, dmix = params.incidence_mix[:, j], params.deflection_mix[:, j]
-            df_inputs.append(tuple(dturn[0][c] * imix + ddefl[0][c] * dmix for c in range(3)))
-    if active[3]:
-        df_inputs.append(drho[0])
-    dm_inputs = [m.cross(r, df) for df in df_inputs]
-    # the value and the Jacobian, all sums over the elements in one reduction
-    sums = sum_over_elements(*f, *m.cross(r, f), *(c for df, dm in zip(df_inputs, dm_inputs) for c in (*df, *dm)))
-    force = tuple(f0 + s for f0, s in zip(force0, sums[:3]))
-    moment = sums[3:6]
-    jac = [sums[6 + 6 * j:12 + 6 * j] for j in range(len(df_inputs))]  # per input j: (dF 3, dM 3)
+    # The value is the unrolled kernel's: the forward pass of a gradient runs at the speed of the
+    # plain step (the vectorised value cost 31 against 7.5 us per step at N = 256); a backward
+    # pass that recomputes the step evaluates both.
+    force, moment, alphas, stall_out = summed_element_loads(params, *condition, force0)
 
-    # the tangent: the Jacobian times the condition's tangent
+    # the tangent
     t_v, t_w, t_s, t_rho = condition_t
-    t_in = []
+    t_in = []  # the active tangents, in the order v_air (3), omega (3), surfaces (4), density
     if active[0]:
         t_in += [_instantiate(t, x) for t, x in zip(t_v, condition[0])]
     if active[1]:
@@ -445,30 +432,29 @@ def _condition_jvp(params: ElementParams, condition, force0, condition_t, t_f0, 
         t_in += [_instantiate(t, x) for t, x in zip(t_s, condition[2])]
     if active[3]:
         t_in.append(_instantiate(t_rho, condition[3]))
-    d_out = [sum(jac[j][c] * t_in[j] for j in range(len(t_in))) for c in range(6)]
-    d_force = tuple(_instantiate(t, fc) + d for t, fc, d in zip(t_f0, force, d_out[:3]))
-    d_moment = tuple(d_out[3:6])
-
-    # the angles' tangents, per element (linear in the condition's tangent)
-    d_alpha = jnp.zeros_like(alpha)
+    t_e = iter(m.spread(num, *t_in))  # (E,) copies
+    r = m.unstack(params.r)
+    local_t = []  # per element: tangents of (v_e (3), turn, deflection, density) that are active
     if active[0] or active[1]:
-        dve = tuple(jnp.broadcast_to(t_in[c], (num,)) if active[0] else 0.0 for c in range(3))
+        dve = tuple(next(t_e) for _ in range(3)) if active[0] else (0.0, 0.0, 0.0)
         if active[1]:
-            k0 = 3 if active[0] else 0
-            dve = m.add(dve, m.cross(tuple(t_in[k0 + k] for k in range(3)), r))
-        d_alpha = d_alpha + sum(dv[k][1] * dve[k] for k in range(3))
+            dve = m.add(dve, m.cross(tuple(next(t_e) for _ in range(3)), r))
+        local_t += [(dv[k], dve[k]) for k in range(3)]
     if active[2]:
-        k0 = (3 if active[0] else 0) + (3 if active[1] else 0)
-        ds = t_in[k0:k0 + len(condition[2])]
+        ds = [next(t_e) for _ in range(len(condition[2]))]
         d_turn = sum(params.incidence_mix[:, j] * ds[j] for j in range(len(ds)))
         d_defl = sum(params.deflection_mix[:, j] * ds[j] for j in range(len(ds)))
-        d_alpha = d_alpha + dturn[1] * d_turn + ddefl[1] * d_defl
+        local_t += [(dturn, d_turn), (ddefl, d_defl)]
     if active[3]:
-        d_alpha = d_alpha + drho[1] * t_in[-1]
-    alphas = [alpha[e] for e in range(num)]
+        local_t.append((drho, next(t_e)))
+    d_f = tuple(sum(col[0][c] * t for col, t in local_t) for c in range(3))
+    d_alpha = sum(col[1] * t for col, t in local_t)
+    d_sums = sum_over_elements(*d_f, *m.cross(r, d_f))
+    d_force = tuple(_instantiate(t, fc) + d for t, fc, d in zip(t_f0, force, d_sums[:3]))
+    d_moment = tuple(d_sums[3:6])
     d_alphas = [d_alpha[e] for e in range(num)]
-    stall = jax.lax.stop_gradient(jnp.max(stall, axis=0))
-    return (force, moment, alphas, stall), (d_force, d_moment, d_alphas, jnp.zeros_like(stall))
+    stall_out = jax.lax.stop_gradient(stall_out)
+    return (force, moment, alphas, stall_out), (d_force, d_moment, d_alphas, jnp.zeros_like(stall_out))
 
 
 summed_element_loads.defjvp(_summed_element_loads_jvp, symbolic_zeros=True)

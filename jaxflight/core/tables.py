@@ -39,6 +39,7 @@ import jax.numpy as jnp
 import numpy as np
 from jax.custom_derivatives import SymbolicZero
 
+from jaxflight.core import vecmath as m
 from jaxflight.core.pytree import pytree_dataclass
 
 #: Order of the deflection states along a table's second axis.
@@ -226,7 +227,7 @@ _blended_lookup.defjvp(_blended_lookup_jvp, symbolic_zeros=True)
 
 
 def _smoothstep(u):
-    u = jnp.clip(u, 0.0, 1.0)
+    u = m.clip(u, 0.0, 1.0)
     return u * u * (3.0 - 2.0 * u)
 
 
@@ -253,16 +254,18 @@ def coefficients(alpha_deg, sin_alpha, cos_alpha, deflection, table: TableArrays
     x = alpha_deg + symmetric * (jnp.abs(alpha_deg) - alpha_deg)
     odd_sign = 1.0 + symmetric * (jnp.where(alpha_deg < 0.0, -1.0, 1.0) - 1.0)
 
-    d = jnp.clip(deflection, -1.0, 1.0)
-    down = jnp.maximum(d, 0.0)
-    up = jnp.maximum(-d, 0.0)
+    d = m.clip(deflection, -1.0, 1.0)
+    down = m.maximum(d, 0.0)
+    up = m.maximum(-d, 0.0)
 
-    xc = jnp.clip(x, table.alpha_min, table.alpha_max)
+    xc = m.clip(x, table.alpha_min, table.alpha_max)
     cl_t = odd_sign * _blended_lookup(xc, down, up, knots, table.cl)
     cd_t = _blended_lookup(xc, down, up, knots, table.cd)
 
-    beyond = jnp.maximum(x - table.alpha_max, table.alpha_min - x)
-    w = _smoothstep(beyond / table.blend_deg)
+    beyond = m.maximum(x - table.alpha_max, table.alpha_min - x)
+    # times the reciprocal, not a division: XLA:CPU gives every divide a kernel of its own (and
+    # copies its inputs' computation into it), in the derivative once per tangent direction
+    w = _smoothstep(beyond * (1.0 / table.blend_deg))
     cd90 = table.cd90
     cl_plate = cd90 * sin_alpha * cos_alpha
     cd_plate = table.cd0_plate + cd90 * sin_alpha * sin_alpha

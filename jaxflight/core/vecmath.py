@@ -85,6 +85,40 @@ def quat_times_vector(q, omega: Vec):
     )
 
 
+@jax.custom_jvp
+def maximum(x, y):
+    """``jnp.maximum`` (same values, NaN included) with the derivative of the larger argument.
+
+    At a tie the derivative is the first argument's (a subgradient). JAX's own
+    rule splits ties in half with a division, and XLA:CPU gives every divide a
+    kernel of its own: in a backward pass, one per max, min or clip.
+    """
+    return jnp.maximum(x, y)
+
+
+@maximum.defjvp
+def _maximum_jvp(primals, tangents):
+    x, y = primals
+    return jnp.maximum(x, y), jnp.where(x >= y, tangents[0], tangents[1])
+
+
+@jax.custom_jvp
+def minimum(x, y):
+    """``jnp.minimum`` with the derivative of the smaller argument (the first at a tie); see ``maximum``."""
+    return jnp.minimum(x, y)
+
+
+@minimum.defjvp
+def _minimum_jvp(primals, tangents):
+    x, y = primals
+    return jnp.minimum(x, y), jnp.where(x <= y, tangents[0], tangents[1])
+
+
+def clip(x, lo, hi):
+    """``jnp.clip`` (min(max(x, lo), hi)) with derivative 1 on the closed interval [lo, hi], no division."""
+    return minimum(maximum(x, lo), hi)
+
+
 def safe_sqrt(x, tiny):
     """sqrt(x) for x >= 0 with a finite gradient at 0 (double-where): 0 for x <= tiny."""
     positive = x > tiny
@@ -275,10 +309,18 @@ def _materialize_nonzero(values):
     return out
 
 
-def _materialize_batch(args, dims):
+def _batch_last(args, dims):
+    """The batched arguments with the batch axis last (unbatched ones broadcast)."""
     size = next(a.shape[d] for a, d in zip(args, dims) if d is not None)
-    moved = [batching.bdim_at_front(a, d, size) for a, d in zip(args, dims)]
-    return _materialize_p.bind(*moved), (0,) * len(args)
+    return [jnp.moveaxis(batching.bdim_at_front(a, d, size), 0, -1) for a, d in zip(args, dims)]
+
+
+def _materialize_batch(args, dims):
+    # The batch axis goes last: under ``vmap`` over aircraft of a per-element (E,) value the
+    # result is stored (E, N), and the sums over the elements (``sum_along``) reduce its major
+    # axis, a loop XLA:CPU vectorises over the aircraft.
+    moved = _batch_last(args, dims)
+    return _materialize_p.bind(*moved), (moved[0].ndim - 1,) * len(args)
 
 
 _materialize_p = jax.extend.core.Primitive("jaxflight_materialize")
@@ -290,6 +332,137 @@ ad.primitive_jvps[_materialize_p] = lambda primals, tangents: (_materialize_p.bi
                                                                _materialize_nonzero(tangents))
 ad.primitive_transposes[_materialize_p] = lambda cts, *args: _materialize_nonzero(cts)
 batching.primitive_batchers[_materialize_p] = _materialize_batch
+
+
+def sum_along(axis: int, *values):
+    """Sums of several arrays of one shape along ``axis``, computed in one XLA kernel.
+
+    A variadic reduction (one loop, one pass, every sum an output), for the
+    same reason as ``materialize``: XLA:CPU gives each reduction its own
+    kernel (about 1 us each at N = 256, and each recomputes its fused
+    inputs); stacking and reducing once costs a copy. Linear: its JVP is
+    itself, its transpose a broadcast. Arguments are broadcast to a common
+    shape and floating dtype; returns a tuple.
+    """
+    dtype = jnp.result_type(*values)
+    shape = jnp.broadcast_shapes(*(jnp.shape(v) for v in values))
+    axis = axis % len(shape)
+    return tuple(_sum_p.bind(*(jnp.broadcast_to(jnp.asarray(v, dtype), shape) for v in values), axis=axis))
+
+
+def _sum_impl(*values, axis):
+    # Unrolled adds of the slices along ``axis`` (in order), all outputs in one ``materialize``
+    # kernel: vectorised over the other axes. (A variadic ``reduce`` with an add is one kernel
+    # too, but XLA:CPU runs it element by element: 55 us instead of 5 for 48 sums over 8
+    # elements at N = 256.)
+    size = values[0].shape[axis]
+    sums = []
+    for v in values:
+        total = lax.index_in_dim(v, 0, axis, keepdims=False)
+        for i in range(1, size):
+            total = total + lax.index_in_dim(v, i, axis, keepdims=False)
+        sums.append(total)
+    if not sums[0].ndim:
+        return sums
+    group = _SUMS_PER_KERNEL
+    return [s for i in range(0, len(sums), group) for s in _materialize_impl(*sums[i:i + group])]
+
+
+#: Sums per kernel in ``sum_along``: 48 in one kernel ran 4x slower than in groups of 12 (register
+#: spills); 12 was fastest of 3, 6, 8, 12, 16, 24 (N = 256, float32, AVX-512).
+_SUMS_PER_KERNEL = 12
+
+
+def _sum_abstract(*avals, axis):
+    shape = avals[0].shape[:axis] + avals[0].shape[axis + 1:]
+    return [jax.core.ShapedArray(shape, a.dtype) for a in avals]
+
+
+def _sum_jvp(primals, tangents, *, axis):
+    live = [i for i, t in enumerate(tangents) if type(t) is not ad.Zero]
+    out = _sum_p.bind(*primals, axis=axis)
+    t_out = [ad.Zero(jax.core.ShapedArray(o.shape, o.dtype)) for o in out]
+    if live:
+        for i, t in zip(live, _sum_p.bind(*(tangents[i] for i in live), axis=axis)):
+            t_out[i] = t
+    return out, t_out
+
+
+def _sum_transpose(cts, *args, axis):
+    out = []
+    for ct, x in zip(cts, args):
+        aval = x.aval
+        if type(ct) is ad.Zero:
+            out.append(ad.Zero(aval))
+        else:
+            keep = tuple(d for d in range(len(aval.shape)) if d != axis)
+            out.append(lax.broadcast_in_dim(ct, aval.shape, keep))
+    return out  # a broadcast: XLA fuses it into its consumers
+
+
+def _sum_batch(args, dims, *, axis):
+    moved = _batch_last(args, dims)  # as for ``materialize``: batch axis minor, the sum along a major one
+    return _sum_p.bind(*moved, axis=axis), (moved[0].ndim - 2,) * len(args)
+
+
+_sum_p = jax.extend.core.Primitive("jaxflight_sum_along")
+_sum_p.multiple_results = True
+_sum_p.def_impl(_sum_impl)
+_sum_p.def_abstract_eval(_sum_abstract)
+mlir.register_lowering(_sum_p, mlir.lower_fun(_sum_impl, multiple_results=True))
+ad.primitive_jvps[_sum_p] = _sum_jvp
+ad.primitive_transposes[_sum_p] = _sum_transpose
+batching.primitive_batchers[_sum_p] = _sum_batch
+
+
+def spread(size: int, *values):
+    """Each value broadcast along a new leading axis of ``size`` (a tuple); the transpose of ``sum_along(0, ...)``.
+
+    ``jnp.broadcast_to`` would do in forward mode; in reverse mode the
+    transposes of separate broadcasts are separate reductions (a kernel
+    each), while this one's transpose is one ``sum_along``.
+    """
+    dtype = jnp.result_type(*values)
+    shape = jnp.broadcast_shapes(*(jnp.shape(v) for v in values))
+    return tuple(_spread_p.bind(*(jnp.broadcast_to(jnp.asarray(v, dtype), shape) for v in values), size=size))
+
+
+def _spread_impl(*values, size):
+    return [jnp.broadcast_to(v, (size,) + v.shape) for v in values]
+
+
+def _spread_jvp(primals, tangents, *, size):
+    live = [i for i, t in enumerate(tangents) if type(t) is not ad.Zero]
+    out = _spread_p.bind(*primals, size=size)
+    t_out = [ad.Zero(jax.core.ShapedArray(o.shape, o.dtype)) for o in out]
+    if live:
+        for i, t in zip(live, _spread_p.bind(*(tangents[i] for i in live), size=size)):
+            t_out[i] = t
+    return out, t_out
+
+
+def _spread_transpose(cts, *args, size):
+    live = [i for i, ct in enumerate(cts) if type(ct) is not ad.Zero]
+    out = [ad.Zero(x.aval) for x in args]
+    if live:
+        for i, s in zip(live, _sum_p.bind(*(cts[i] for i in live), axis=0)):
+            out[i] = s
+    return out
+
+
+def _spread_batch(args, dims, *, size):
+    moved = _batch_last(args, dims)
+    return _spread_p.bind(*moved, size=size), (moved[0].ndim,) * len(args)
+
+
+_spread_p = jax.extend.core.Primitive("jaxflight_spread")
+_spread_p.multiple_results = True
+_spread_p.def_impl(_spread_impl)
+_spread_p.def_abstract_eval(lambda *avals, size: [jax.core.ShapedArray((size,) + a.shape, a.dtype) for a in avals])
+mlir.register_lowering(_spread_p, mlir.lower_fun(_spread_impl, multiple_results=True))
+ad.primitive_jvps[_spread_p] = _spread_jvp
+ad.primitive_transposes[_spread_p] = _spread_transpose
+batching.primitive_batchers[_spread_p] = _spread_batch
 
 
 @jax.custom_jvp
