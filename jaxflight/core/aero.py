@@ -13,7 +13,7 @@ Per element e, in the body frame:
      (d x n) x d), both scaled by q S = 0.5 rho |v_e|^2 S;
   6. moment r_e x F_e about the CG.
 Thrust acts along body +x through the CG. Gravity is added in the world frame
-by ``jaxflight.sim.loads``.
+by ``jaxflight.core.stepping.loads``.
 
 Values and gradients are finite at zero airspeed, with the flow along an
 element's normal, and in reverse or inverted flight (double-where guards).
@@ -23,7 +23,7 @@ from __future__ import annotations
 
 import functools
 import math
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 import jax
 import jax.numpy as jnp
@@ -31,11 +31,14 @@ from jax.custom_derivatives import SymbolicZero
 
 from jaxflight.core import vecmath as m
 from jaxflight.core.aircraft import Aircraft
+from jaxflight.core.dispersion import Dispersion
 from jaxflight.environment.atmosphere import SEA_LEVEL_DENSITY
 from jaxflight.core.state import Controls
 from jaxflight.core.tables import TableArrays, coefficients
 
 _RAD2DEG = 180.0 / math.pi
+#: ``Dispersion`` fields that change an element's coefficient table values.
+COEFFICIENT_FIELDS = ("cl_scale", "cl_offset", "cd_scale", "cd_offset")
 _TINY_SPEED2 = 1e-12  # [m^2/s^2] below this an element feels no air
 
 
@@ -61,21 +64,29 @@ def thrust_force(aircraft: Aircraft, throttle, density):
 class ElementParams(NamedTuple):
     """What the element loads read of each element; leaves (E, ...) for all elements, (...) for one.
 
-    Built by ``element_params`` from an ``Aircraft``. One element's data is
-    ``element_view(params, e)`` (static e); the vectorised formulation maps over
-    the leading axis. Add a per-element input (a dispersion's C_L scale, an
-    aspect ratio for induced drag) as a field here, fill it in
-    ``element_params`` and read it in ``element_loads``: the forward kernel and
-    the derivative rule both follow.
+    Built by ``element_params`` from an ``Aircraft`` and a lane's
+    ``Dispersion``. One element's data is ``element_view(params, e)`` (static
+    e); the vectorised formulation (``vectorised_element_sum``) maps over the
+    leading axis (``vectorisable`` first). To add a per-element input, add a
+    field here, fill it in ``element_params`` and read it in
+    ``element_kinematics`` / ``element_aero``: the unrolled forward kernel
+    and the derivative rule both follow; a parameter with a tangent takes the
+    rule's generic path.
 
     Fields:
-      r: (E, 3) position relative to the CG, body frame [m].
+      r: (E, 3) position relative to the nominal CG, body frame [m].
       normal0, chord0: (E, 3) unit normal and chord direction before any
         control rotation, body frame.
       incidence_mix: (E, 4) rotation per unit control [rad]; deflection_mix: (E, 4).
       area: (E,) [m^2].
       table: ``TableArrays`` rows of the element.
       stall_alpha: (E, 2) [deg]; stall_check: (E,) 1.0 for stall-watched elements.
+      cl_scale, cl_offset, cd_scale, cd_offset, incidence_offset: the lane's
+        per-element dispersion (``jaxflight.core.dispersion``): (E,) arrays,
+        tuples of E entries (None or a neutral Python float: not dispersed),
+        or None.
+      cg_offset: the lane's CG displacement (3-tuple or (3,), body frame [m])
+        or None; the same for every element (not indexed).
     """
 
     r: jax.Array
@@ -87,32 +98,88 @@ class ElementParams(NamedTuple):
     table: TableArrays
     stall_alpha: jax.Array
     stall_check: jax.Array
+    cl_scale: Any = None
+    cl_offset: Any = None
+    cd_scale: Any = None
+    cd_offset: Any = None
+    incidence_offset: Any = None
+    cg_offset: Any = None
 
 
-def element_params(aircraft: Aircraft) -> ElementParams:
-    """The per-element inputs of the loads, (E, ...) leaves, from ``aircraft``."""
+#: ``ElementParams`` fields holding a lane's per-element dispersion.
+_DISPERSION_FIELDS = ("cl_scale", "cl_offset", "cd_scale", "cd_offset", "incidence_offset")
+
+
+def element_params(aircraft: Aircraft, dispersion: Dispersion | None = None) -> ElementParams:
+    """The per-element inputs of the loads, (E, ...) leaves, from ``aircraft`` and a lane's ``dispersion``."""
     normal0, chord0 = aircraft.element_axes()
+    disp = {} if dispersion is None else {f: getattr(dispersion, f) for f in (*_DISPERSION_FIELDS, "cg_offset")}
     return ElementParams(r=aircraft.r, normal0=normal0, chord0=chord0, incidence_mix=aircraft.incidence_mix,
                          deflection_mix=aircraft.deflection_mix, area=aircraft.area, table=aircraft.tables,
-                         stall_alpha=aircraft.stall_alpha, stall_check=aircraft.stall_check)
+                         stall_alpha=aircraft.stall_alpha, stall_check=aircraft.stall_check, **disp)
 
 
 def element_view(params: ElementParams, e: int) -> ElementParams:
-    """Element ``e`` (static) of ``params``: every leaf indexed along its leading axis."""
-    return jax.tree_util.tree_map(lambda x: x[e], params)
+    """Element ``e`` (static) of ``params``: every per-element leaf indexed along its leading axis.
+
+    A dispersion field of a tuple takes entry e (None or a neutral Python
+    float: not dispersed, costs nothing); of an array, ``[..., e]`` (its last axis).
+    """
+    nominal = {f: jax.tree_util.tree_map(lambda x: x[e], getattr(params, f)) for f in ElementParams._fields
+               if f not in _DISPERSION_FIELDS and f != "cg_offset"}
+    return params._replace(**nominal, **{f: _element_entry(getattr(params, f), f, e) for f in _DISPERSION_FIELDS})
+
+
+def _element_entry(value, name: str, e: int):
+    if value is None:
+        return None
+    item = value[e] if isinstance(value, tuple) else value[..., e]
+    if isinstance(item, (int, float)) and float(item) == (1.0 if name.endswith("_scale") else 0.0):
+        return None
+    return item
+
+
+def vectorisable(params: ElementParams) -> ElementParams:
+    """``params`` with every dispersion field an (E,) array (tuples stacked, None entries neutral)."""
+    def stack(name, value):
+        if not isinstance(value, tuple):
+            return value
+        neutral = 1.0 if name.endswith("_scale") else 0.0
+        return jnp.stack(jnp.broadcast_arrays(*(neutral if x is None else x for x in value)), axis=-1)
+
+    return params._replace(**{f: stack(f, getattr(params, f)) for f in _DISPERSION_FIELDS})
+
+
+def _element_axes_in(params: ElementParams) -> ElementParams:
+    """``vmap`` axes over the elements for ``vectorisable(params)``: 0 (the dispersion: last), cg_offset unmapped."""
+    axes = {f: jax.tree_util.tree_map(lambda _: 0, getattr(params, f)) for f in ElementParams._fields}
+    axes.update({f: jax.tree_util.tree_map(lambda x: jnp.ndim(x) - 1, getattr(params, f)) for f in _DISPERSION_FIELDS})
+    axes["cg_offset"] = jax.tree_util.tree_map(lambda _: None, params.cg_offset)
+    return ElementParams(**axes)
+
+
+def element_arms(params: ElementParams):
+    """3-tuple of (E,): every element's position relative to the lane's CG (r - cg_offset), body frame [m]."""
+    r = m.unstack(params.r)
+    d = params.cg_offset
+    return r if d is None else tuple(r[i] - d[i] for i in range(3))
 
 
 def element_kinematics(el: ElementParams, v_air: m.Vec, omega: m.Vec, surfaces: tuple):
     """The local flow inputs of ONE element, linear in the flight condition.
 
     Returns:
-      v: 3-tuple, the element's air velocity v_air + omega x r, body frame [m/s];
-      turn: () rotation of its normal towards its chord by the controls [rad];
+      v: 3-tuple, the element's air velocity v_air + omega x r, body frame [m/s]
+        (r from the lane's CG);
+      turn: () rotation of its normal towards its chord by the controls and
+        the lane's rigging offset [rad];
       deflection: () flap deflection (unclipped mix of the controls).
     """
-    r = m.unstack(el.r)
+    r = element_arms(el)
     v = m.add(v_air, m.cross(omega, r))
     turn = sum(el.incidence_mix[j] * surfaces[j] for j in range(len(surfaces)))
+    if el.incidence_offset is not None:
+        turn = turn + el.incidence_offset
     deflection = sum(el.deflection_mix[j] * surfaces[j] for j in range(len(surfaces)))
     return v, turn, deflection
 
@@ -148,7 +215,8 @@ def element_aero(el: ElementParams, v: m.Vec, turn, deflection, density):
     alpha = m.unit_angle(sin_dir, cos_dir, -un, uc) * _RAD2DEG
     sin_a, cos_a = jnp.where(has_plane, sin_dir, 0.0), jnp.where(has_plane, cos_dir, 1.0)
 
-    cl, cd = coefficients(alpha, sin_a, cos_a, deflection, el.table)
+    cl, cd = coefficients(alpha, sin_a, cos_a, deflection, el.table, cl_scale=el.cl_scale,
+                          cl_offset=el.cl_offset, cd_scale=el.cd_scale, cd_offset=el.cd_offset)
 
     has_v = v2 > _TINY_SPEED2
     speed = jnp.where(has_v, v2 * m.rsqrt(jnp.where(has_v, v2, 1.0)), 0.0)
@@ -183,10 +251,11 @@ def element_loads(el: ElementParams, v_air: m.Vec, omega: m.Vec, surfaces: tuple
     """
     v, turn, deflection = element_kinematics(el, v_air, omega, surfaces)
     f, alpha, stall = element_aero(el, v, turn, deflection, density)
-    return f, m.cross(m.unstack(el.r), f), alpha, stall
+    return f, m.cross(element_arms(el), f), alpha, stall
 
 
-def body_loads(aircraft: Aircraft, v_air: m.Vec, omega: m.Vec, controls: Controls, density):
+def body_loads(aircraft: Aircraft, v_air: m.Vec, omega: m.Vec, controls: Controls, density,
+               dispersion: Dispersion | None = None):
     """Aerodynamic plus thrust force and moment in the body frame, for one aircraft.
 
     Args:
@@ -195,6 +264,7 @@ def body_loads(aircraft: Aircraft, v_air: m.Vec, omega: m.Vec, controls: Control
       omega: body angular velocity (p, q, r), 3-tuple of () [rad/s].
       controls: pilot controls (clipped here).
       density: () air density [kg/m^3].
+      dispersion: this lane's ``Dispersion`` from the nominal aircraft, or None.
     Returns:
       force: 3-tuple, body frame, aerodynamic + thrust [N];
       moment: 3-tuple, body frame, about the CG [N m];
@@ -208,14 +278,16 @@ def body_loads(aircraft: Aircraft, v_air: m.Vec, omega: m.Vec, controls: Control
     """
     u = clipped_controls(controls)
     surfaces = (u.aileron, u.elevator, u.rudder, u.flap)
-    force0 = (thrust_force(aircraft, u.throttle, density), 0.0, 0.0)
-    force, moment, alphas, stall = summed_element_loads(element_params(aircraft), v_air, omega, surfaces, density,
-                                                        force0)
+    thrust = thrust_force(aircraft, u.throttle, density)
+    if dispersion is not None and dispersion.thrust_scale is not None:
+        thrust = thrust * dispersion.thrust_scale
+    force, moment, alphas, stall = summed_element_loads(element_params(aircraft, dispersion), v_air, omega, surfaces,
+                                                        density, (thrust, 0.0, 0.0))
     return force, moment, stall > 0.5, alphas
 
 
 # Elements per XLA kernel. Each group's partial sums (and angles, stall flag) are computed in
-# one kernel (``_math.materialize``; XLA drops outputs nobody uses). One kernel for all eight
+# one kernel (``vecmath.materialize``; XLA drops outputs nobody uses). One kernel for all eight
 # elements of the seed's plane ran out of vector registers (a third of its instructions were
 # spills); kernels of 4 elements were fastest on AVX-512 and AVX2 (30 -> 37 M steps/s on one
 # core, 3 and 5 slower), and the extra pass over memory costs less than the spills did.
@@ -266,7 +338,8 @@ def sum_over_elements(*arrays):
 
 
 def _vectorised(params: ElementParams, condition_e, force0):
-    f, mo, alpha, st = jax.vmap(element_loads)(params, *condition_e)
+    params = vectorisable(params)
+    f, mo, alpha, st = jax.vmap(element_loads, in_axes=(_element_axes_in(params), 0, 0, 0, 0))(params, *condition_e)
     # Per-element results computed in one kernel, which the sums over the elements read (else
     # each of the six sums recomputes all the per-element aerodynamics).
     dtype = jnp.result_type(*f)
@@ -339,6 +412,8 @@ def _generic_jvp(primals, tangents):
     params, v_air, omega, surfaces, density, force0 = primals
     t_params, t_v, t_w, t_s, t_rho, t_f0 = tangents
     condition_e = _per_element((v_air, omega, surfaces, density), params)
+    t_params = _vectorisable_tangent(params, t_params)
+    params = vectorisable(params)
     leaves, tree = jax.tree_util.tree_flatten((params, condition_e, force0))
     # tangents of the broadcast condition: broadcast likewise (symbolic zeros stay zero)
     t_condition = jax.tree_util.tree_map(lambda t, x: t if _is_zero(t) else jnp.broadcast_to(t, x.shape),
@@ -356,6 +431,21 @@ def _generic_jvp(primals, tangents):
                               tuple(_instantiate(t_leaves[i], leaves[i]) for i in active))
     stall = jax.lax.stop_gradient(primal[3])
     return (*primal[:3], stall), (*tangent[:3], jnp.zeros_like(stall))
+
+
+def _vectorisable_tangent(params: ElementParams, t_params: ElementParams) -> ElementParams:
+    """The tangent of ``vectorisable(params)``: tuple dispersion fields stacked (zeros where none)."""
+    def stack(name, value, t):
+        if not isinstance(value, tuple):
+            return t
+        like = vectorisable(params)._asdict()[name]
+        entries = [None if x is None or ti is None or _is_zero(ti) else ti for x, ti in zip(value, t)]
+        if all(x is None for x in entries):
+            return SymbolicZero(jax.core.ShapedArray(jnp.shape(like), jnp.result_type(like)))
+        zero = jnp.zeros(jnp.shape(like)[:-1], jnp.result_type(like))
+        return jnp.stack(jnp.broadcast_arrays(*(zero if x is None else x for x in entries)), axis=-1)
+
+    return t_params._replace(**{f: stack(f, getattr(params, f), getattr(t_params, f)) for f in _DISPERSION_FIELDS})
 
 
 def _local_jacobian(el: ElementParams, condition, active):
@@ -405,8 +495,9 @@ def _condition_jvp(params: ElementParams, condition, force0, condition_t, t_f0, 
     one kernel.
     """
     num = params.area.shape[0]
+    params = vectorisable(params)
     local = functools.partial(_local_jacobian, active=active)
-    f, alpha, stall, columns = jax.vmap(local, in_axes=(0, None))(params, condition)
+    f, alpha, stall, columns = jax.vmap(local, in_axes=(_element_axes_in(params), None))(params, condition)
     dtype = jnp.result_type(*f)
     # every per-element value in one kernel (the Jacobian is read by the tangent below)
     flat = m.materialize(*[*f, alpha, stall.astype(dtype)] + [c for df, da in columns for c in (*df, da)])
@@ -433,7 +524,7 @@ def _condition_jvp(params: ElementParams, condition, force0, condition_t, t_f0, 
     if active[3]:
         t_in.append(_instantiate(t_rho, condition[3]))
     t_e = iter(m.spread(num, *t_in))  # (E,) copies
-    r = m.unstack(params.r)
+    r = element_arms(params)
     local_t = []  # per element: tangents of (v_e (3), turn, deflection, density) that are active
     if active[0] or active[1]:
         dve = tuple(next(t_e) for _ in range(3)) if active[0] else (0.0, 0.0, 0.0)

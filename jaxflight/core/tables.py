@@ -226,17 +226,29 @@ def _blended_lookup_jvp(primals, tangents):
 _blended_lookup.defjvp(_blended_lookup_jvp, symbolic_zeros=True)
 
 
+def _scaled(value, scale, offset):
+    """scale * value + offset, skipping the parts that are None."""
+    if scale is not None:
+        value = value * scale
+    if offset is not None:
+        value = value + offset
+    return value
+
+
 def _smoothstep(u):
     u = m.clip(u, 0.0, 1.0)
     return u * u * (3.0 - 2.0 * u)
 
 
-def element_coefficients(alpha_deg, sin_alpha, cos_alpha, deflection, table: TableArrays, e: int):
+def element_coefficients(alpha_deg, sin_alpha, cos_alpha, deflection, table: TableArrays, e: int, *,
+                         cl_scale=None, cl_offset=None, cd_scale=None, cd_offset=None):
     """C_L and C_D of element ``e`` (static index) of ``table``: ``coefficients`` of its rows."""
-    return coefficients(alpha_deg, sin_alpha, cos_alpha, deflection, jax.tree_util.tree_map(lambda x: x[e], table))
+    return coefficients(alpha_deg, sin_alpha, cos_alpha, deflection, jax.tree_util.tree_map(lambda x: x[e], table),
+                        cl_scale=cl_scale, cl_offset=cl_offset, cd_scale=cd_scale, cd_offset=cd_offset)
 
 
-def coefficients(alpha_deg, sin_alpha, cos_alpha, deflection, table: TableArrays):
+def coefficients(alpha_deg, sin_alpha, cos_alpha, deflection, table: TableArrays, *, cl_scale=None, cl_offset=None,
+                 cd_scale=None, cd_offset=None):
     """C_L and C_D of one element at one angle of attack and deflection.
 
     Args:
@@ -246,6 +258,9 @@ def coefficients(alpha_deg, sin_alpha, cos_alpha, deflection, table: TableArrays
       deflection: () flap deflection, clipped to [-1, 1] (+1 = down table).
       table: one element's ``TableArrays`` row: knots (K,), cl and cd (3, K),
         the rest ().
+      cl_scale, cl_offset, cd_scale, cd_offset: () per-lane changes of the
+        table values (``jaxflight.core.dispersion``), or None: the lookup
+        becomes s * lookup + o, which is the lookup of the table s * values + o.
     Returns:
       (cl, cd): two () arrays.
     """
@@ -259,8 +274,8 @@ def coefficients(alpha_deg, sin_alpha, cos_alpha, deflection, table: TableArrays
     up = m.maximum(-d, 0.0)
 
     xc = m.clip(x, table.alpha_min, table.alpha_max)
-    cl_t = odd_sign * _blended_lookup(xc, down, up, knots, table.cl)
-    cd_t = _blended_lookup(xc, down, up, knots, table.cd)
+    cl_t = _scaled(_blended_lookup(xc, down, up, knots, table.cl), cl_scale, cl_offset) * odd_sign
+    cd_t = _scaled(_blended_lookup(xc, down, up, knots, table.cd), cd_scale, cd_offset)
 
     beyond = m.maximum(x - table.alpha_max, table.alpha_min - x)
     # times the reciprocal, not a division: XLA:CPU gives every divide a kernel of its own (and
