@@ -33,7 +33,7 @@ SRC = Path(__file__).resolve().parent / "c_reference"
 # default on AVX-512 machines is 256-bit vectors (jaxflight's benchmarks set XLA's equivalent).
 BASE_FLAGS = ["-O3", "-march=native", "-fopenmp", "-fno-math-errno", "-mprefer-vector-width=512"]
 VARIANTS = {"c": [], "c-fastmath": ["-ffast-math"]}
-EL_HEADER = 21  # doubles per element before its tables (jf_ref.c)
+EL_HEADER = 24  # doubles per element before its tables (jf_ref.c)
 CONTROL_ORDER = ("throttle", "aileron", "elevator", "rudder", "flap")
 
 
@@ -129,7 +129,9 @@ def pack(aircraft, gravity: float = ref.STANDARD_GRAVITY) -> np.ndarray:
     head = [n_el, kmax, model.mass, model.max_thrust, model.thrust_lapse, gravity,
             *model.inertia.ravel(), *model.inertia_inv.ravel(),
             *ref._ISA_BASE, *ref._ISA_T, *ref._ISA_P, *ref._ISA_LAPSE,
-            ref.GAS_CONSTANT_AIR, ref.STANDARD_GRAVITY / ref.GAS_CONSTANT_AIR, ref.EARTH_RADIUS, ref.SEA_LEVEL_DENSITY]
+            ref.GAS_CONSTANT_AIR, ref.STANDARD_GRAVITY / ref.GAS_CONSTANT_AIR, ref.EARTH_RADIUS, ref.SEA_LEVEL_DENSITY,
+            model.power, model.propeller_efficiency, model.static_thrust, model.throttle_exponent,
+            model.propeller_exponent, float(model.seed_angle)]
     blocks = []
     for e, t in enumerate(model.tables):
         k = len(t.alpha)
@@ -137,7 +139,8 @@ def pack(aircraft, gravity: float = ref.STANDARD_GRAVITY) -> np.ndarray:
         blocks.append(np.concatenate([
             model.r[e], [model.incidence[e], model.dihedral[e], model.area[e]],
             model.deflection_mix[e], model.incidence_mix[e],
-            [float(t.symmetric), float(t.seed_cliff), t.cd90, t.cd0_plate, t.blend_deg, k, 0.0],
+            [float(t.symmetric), float(t.seed_cliff), t.cd90, t.cd0_plate, t.blend_deg, k, 0.0,
+             t.aspect_ratio, t.span_efficiency, t.zero_lift_alpha],
             pad(t.alpha), pad(t.cl), pad(t.cd)]))
         assert len(blocks[-1]) == EL_HEADER + 7 * kmax
     return np.concatenate([np.asarray(head, np.float64)] + blocks)

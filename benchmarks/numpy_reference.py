@@ -91,6 +91,9 @@ class Table:
     cd90: float
     cd0_plate: float
     blend_deg: float
+    aspect_ratio: float = 0.0  # 0: section coefficients
+    span_efficiency: float = 1.0
+    zero_lift_alpha: float = 0.0  # deg, where the lifting-line slope is taken
 
 
 @dataclasses.dataclass(frozen=True)
@@ -111,6 +114,12 @@ class Model:
     stall_alpha: np.ndarray  # (E, 2) [deg]
     max_thrust: float  # [N]
     thrust_lapse: float
+    power: float = 0.0  # [W], propeller (0: none)
+    propeller_efficiency: float = 0.8
+    static_thrust: float = 0.0  # [N]
+    throttle_exponent: float = 1.0
+    propeller_exponent: float = 4.0
+    seed_angle: bool = False  # the seed's asin(d . n) instead of the chord-plane angle
 
 
 def model_from_aircraft(aircraft) -> Model:
@@ -135,13 +144,18 @@ def model_from_aircraft(aircraft) -> Model:
         tables.append(Table(
             alpha=knots[real], cl=f(t.cl[e])[:, real], cd=f(t.cd[e])[:, real],
             symmetric=bool(float(t.symmetric[e]) > 0.5), seed_cliff=bool(float(t.seed_cliff[e]) > 0.5),
-            cd90=float(t.cd90[e]), cd0_plate=float(t.cd0_plate[e]), blend_deg=float(t.blend_deg[e])))
+            cd90=float(t.cd90[e]), cd0_plate=float(t.cd0_plate[e]), blend_deg=float(t.blend_deg[e]),
+            aspect_ratio=float(t.aspect_ratio[e]), span_efficiency=float(t.span_efficiency[e]),
+            zero_lift_alpha=float(t.zero_lift_alpha[e])))
     return Model(
         mass=mass, r=r, inertia=inertia, inertia_inv=np.linalg.inv(inertia),
         incidence=f(aircraft.incidence), dihedral=f(aircraft.dihedral), area=f(aircraft.area),
         deflection_mix=f(aircraft.deflection_mix), incidence_mix=f(aircraft.incidence_mix),
         tables=tuple(tables), stall_check=f(aircraft.stall_check) > 0.5, stall_alpha=f(aircraft.stall_alpha),
-        max_thrust=float(aircraft.max_thrust), thrust_lapse=float(aircraft.thrust_lapse))
+        max_thrust=float(aircraft.max_thrust), thrust_lapse=float(aircraft.thrust_lapse),
+        power=float(aircraft.power), propeller_efficiency=float(aircraft.propeller_efficiency),
+        static_thrust=float(aircraft.static_thrust), throttle_exponent=float(aircraft.throttle_exponent),
+        propeller_exponent=float(aircraft.propeller_exponent), seed_angle=aircraft.angle_of_attack == "seed")
 
 
 def coefficients(table: Table, alpha_deg, deflection):
@@ -150,6 +164,22 @@ def coefficients(table: Table, alpha_deg, deflection):
     x = np.abs(alpha_deg) if table.symmetric else alpha_deg
     sign = np.where(alpha_deg < 0.0, -1.0, 1.0) if table.symmetric else 1.0
     lo, hi = table.alpha[0], table.alpha[-1]
+    induced = 0.0
+    if table.aspect_ratio > 0.0:
+        # Lifting line: read the section table at alpha0 + k (alpha - alpha0), k = 1 / (1 + a0 / (pi e AR)),
+        # a0 the neutral slope at the zero-lift angle, alpha0 that of the current deflection.
+        induced = 1.0 / (math.pi * table.span_efficiency * table.aspect_ratio)
+        x_ref = table.zero_lift_alpha
+        seg = int(np.clip(np.searchsorted(table.alpha, x_ref, side="right") - 1, 0, len(table.alpha) - 2))
+        a0 = max((table.cl[0, seg + 1] - table.cl[0, seg]) / (table.alpha[seg + 1] - table.alpha[seg]), 0.0)
+        k = 1.0 / (1.0 + math.degrees(a0) * induced)  # a0 per degree -> per radian
+        if table.symmetric or a0 == 0.0:
+            alpha0 = 0.0 if table.symmetric else x_ref
+        else:
+            at_ref = [float(np.interp(x_ref, table.alpha, table.cl[j])) for j in range(3)]
+            cl_ref = at_ref[0] + np.maximum(d, 0.0) * (at_ref[1] - at_ref[0]) + np.maximum(-d, 0.0) * (at_ref[2] - at_ref[0])
+            alpha0 = x_ref - cl_ref / a0
+        x = alpha0 + k * (x - alpha0)
     xc = np.clip(x, lo, hi)
 
     def lookup(rows):
@@ -162,7 +192,7 @@ def coefficients(table: Table, alpha_deg, deflection):
         return neutral + np.maximum(d, 0.0) * (down - neutral) + np.maximum(-d, 0.0) * (up - neutral)
 
     cl_t = sign * lookup(table.cl)
-    cd_t = lookup(table.cd)
+    cd_t = lookup(table.cd) + induced * cl_t * cl_t
     # Flat plate beyond the table, blended in over blend_deg with a smoothstep weight.
     a = np.radians(alpha_deg)
     cl_p = table.cd90 * np.sin(a) * np.cos(a)
@@ -176,6 +206,23 @@ def coefficients(table: Table, alpha_deg, deflection):
         cl = np.where(beyond > 0.0, 0.0, cl)
         cd = np.where(beyond > 0.0, 0.5, cd)
     return cl, cd
+
+
+def thrust(model: Model, throttle, density, axial_speed):
+    """Thrust [N] (N,) along body x: (rho/rho_SL)^k [delta T_max + delta^gamma T_s (1 + (V/V0)^n)^(-1/n)].
+
+    The second term is the propeller (V0 = eta P / T_s, V = max(axial speed, 0)); throttle clipped.
+    """
+    sigma = density / SEA_LEVEL_DENSITY
+    with np.errstate(divide="ignore"):
+        lapse = np.where(sigma > 0.0, np.power(np.maximum(sigma, 0.0), model.thrust_lapse), 0.0)
+    out = throttle * model.max_thrust
+    if model.power > 0.0 and model.static_thrust > 0.0:
+        v0 = model.propeller_efficiency * model.power / model.static_thrust
+        speed = np.maximum(axial_speed, 0.0)
+        prop = model.static_thrust * (1.0 + (speed / v0) ** model.propeller_exponent) ** (-1.0 / model.propeller_exponent)
+        out = out + np.power(throttle, model.throttle_exponent) * prop
+    return out * lapse
 
 
 def _cross(a, b):
@@ -207,11 +254,8 @@ def body_loads(model: Model, v_air, omega, controls, density):
     clip = lambda k, lo: np.clip(np.asarray(controls.get(k, 0.0), np.float64), lo, 1.0)  # noqa: E731
     surfaces = [clip("aileron", -1.0), clip("elevator", -1.0), clip("rudder", -1.0), clip("flap", -1.0)]
     throttle = clip("throttle", 0.0)
-    sigma = density / SEA_LEVEL_DENSITY
-    with np.errstate(divide="ignore"):
-        lapse = np.where(sigma > 0.0, np.power(np.maximum(sigma, 0.0), model.thrust_lapse), 0.0)
     force = np.zeros((3, n_batch))
-    force[0] = throttle * model.max_thrust * lapse
+    force[0] = thrust(model, throttle, density, v_air[0])
     moment = np.zeros((3, n_batch))
     stall = np.zeros(n_batch, bool)
     alphas = []
@@ -227,10 +271,15 @@ def body_loads(model: Model, v_air, omega, controls, density):
             normal, chord = normal[:, None], chord[:, None]
         vn = np.sum(v * normal, 0)
         vc = np.sum(v * chord, 0)
-        alpha = np.degrees(np.arctan2(-vn, vc))
-        alpha = np.where((vn == 0.0) & (vc == 0.0), 0.0, alpha)
-        alphas.append(alpha)
         v2 = np.sum(v * v, 0)
+        if model.seed_angle:  # the seed's asin(d . n), d = -v / |v|
+            with np.errstate(invalid="ignore", divide="ignore"):
+                alpha = np.degrees(np.arcsin(np.clip(-vn / np.sqrt(v2), -1.0, 1.0)))
+            alpha = np.where(v2 > TINY_SPEED2, alpha, 0.0)
+        else:
+            alpha = np.degrees(np.arctan2(-vn, vc))
+            alpha = np.where((vn == 0.0) & (vc == 0.0), 0.0, alpha)
+        alphas.append(alpha)
         felt = v2 > TINY_SPEED2
         lo, hi = model.stall_alpha[e]
         if model.stall_check[e]:

@@ -31,7 +31,7 @@ from jaxflight.analysis.trimming import (
     trim_residual,
 )
 from jaxflight.control import autopilot
-from jaxflight.core.aero import body_loads, thrust_force
+from jaxflight.core.aero import body_loads, propeller_thrust, thrust_force
 from jaxflight.core.aircraft import CONTROL_AXES, Aircraft, mass_properties
 from jaxflight.core.compilation import use_classic_cpu_emitters
 from jaxflight.core.state import (
@@ -62,7 +62,7 @@ __all__ = [
     # core model
     "Aircraft", "CONTROL_AXES", "CoefficientTable", "Controls", "Loads", "State", "body_loads",
     "euler_from_quaternion", "initial_state", "loads", "mass_properties", "piecewise_linear",
-    "quaternion_from_euler", "rollout", "step", "thrust_force",
+    "propeller_thrust", "quaternion_from_euler", "rollout", "step", "thrust_force",
     "STATUS_INVALID_DT", "STATUS_NAMES", "STATUS_NONFINITE", "STATUS_NONFINITE_INPUT", "STATUS_OK",
     # environment and control
     "ConstantAtmosphere", "ConstantDensity", "ISA", "autopilot", "wind",

@@ -4,12 +4,16 @@
  * The model is the one of benchmarks/numpy_reference.py (which is checked against
  * jaxflight in float64 by tests/test_numpy_reference.py), written here from it:
  *   - per element: local air velocity v + omega x r; angle of attack
- *     atan2(-v.n, v.c) [deg]; C_L, C_D from the element's piecewise-linear table
+ *     atan2(-v.n, v.c) [deg] (or the seed's asin(-v.n / |v|) = atan2(-v.n, sqrt(v.v - (v.n)^2)));
+ *     on a finite wing (aspect ratio > 0) the table is read at alpha0 + k (alpha - alpha0),
+ *     k = 1 / (1 + a0 / (pi e AR)), and C_D gains C_L^2 / (pi e AR) (lifting line);
+ *     C_L, C_D from the element's piecewise-linear table
  *     (a + b x + sum_k c_k max(x - x_k, 0) over the clipped angle, the flap's
  *     down/up rows blended in by the deflection; symmetric tables odd in C_L),
  *     blended into a flat plate past the table's ends with a smoothstep weight
  *     (or the seed's cliff); drag along -v, lift along n - (n.d) d, 0.5 rho V^2 S C;
- *   - thrust throttle * T_max * (rho / rho_SL)^lapse along body +x;
+ *   - thrust (rho / rho_SL)^lapse [throttle T_max + throttle^gamma T_s (1 + (u / V0)^n)^(-1/n)]
+ *     along body +x (the second term a propeller, u = max(body-x airspeed, 0), V0 = eta P / T_s);
  *   - ISA density (US 1976, five layers, geopotential altitude);
  *   - gravity; quaternion (w, x, y, z) body -> world 6-DOF rigid body;
  *   - explicit Euler or classical RK4, the quaternion renormalised after each step.
@@ -38,9 +42,12 @@ typedef struct {
     REAL isa_base[JF_ISA_LAYERS], isa_t[JF_ISA_LAYERS], isa_p[JF_ISA_LAYERS], isa_lapse[JF_ISA_LAYERS];
     REAL isa_g_inv_lapse[JF_ISA_LAYERS], isa_iso[JF_ISA_LAYERS]; /* -g/(R L) (0 if L = 0), 1 if L = 0 */
     REAL isa_g_over_r, isa_gas, earth_radius, rho_sl, thrust_lapse;
+    REAL prop_thrust, prop_inv_v0, prop_n; /* throttle^gamma T_s, T_s / (eta P), n; prop_thrust 0: none */
+    int seed_angle;
     REAL r[JF_MAX_EL][3], n[JF_MAX_EL][3], c[JF_MAX_EL][3], area[JF_MAX_EL];
     int symmetric[JF_MAX_EL], seed_cliff[JF_MAX_EL], nk[JF_MAX_EL];
     REAL lo[JF_MAX_EL], hi[JF_MAX_EL], cd90[JF_MAX_EL], cd0p[JF_MAX_EL], inv_blend[JF_MAX_EL];
+    REAL omk[JF_MAX_EL], alpha0[JF_MAX_EL], induced[JF_MAX_EL]; /* lifting line: 1 - k, alpha0 [deg], 1/(pi e AR) */
     REAL knot[JF_MAX_EL][JF_MAX_K];
     REAL cl0[JF_MAX_EL], cd0[JF_MAX_EL];               /* values at the first knot */
     REAL dcl[JF_MAX_EL][JF_MAX_K], dcd[JF_MAX_EL][JF_MAX_K]; /* slope changes at knots 0..K-2 */
@@ -80,7 +87,14 @@ static void PREPARE(const double *p, const double *controls, PREP *m)
     }
     m->earth_radius = (REAL)h[2];
     m->rho_sl = (REAL)h[3];
-    const double *el = h + 4;
+    /* engine and angle-of-attack options: power, eta, T_s, gamma, n, seed_angle */
+    double power = h[4], eta = h[5], t_static = h[6], gamma = h[7], n_exp = h[8];
+    int propeller = power > 0.0 && t_static > 0.0 && eta > 0.0;
+    m->prop_thrust = propeller && thr > 0.0 ? (REAL)(pow(thr, gamma) * t_static) : 0;
+    m->prop_inv_v0 = propeller ? (REAL)(t_static / (eta * power)) : 0;
+    m->prop_n = (REAL)n_exp;
+    m->seed_angle = h[9] > 0.5;
+    const double *el = h + 10;
     int stride = JF_EL_HEADER + 7 * kmax;
     int e = 0;
     for (int a = 0; a < n_all; a++, el += stride) {
@@ -116,6 +130,30 @@ static void PREPARE(const double *p, const double *controls, PREP *m)
         m->hi[e] = (REAL)kn[nk - 1];
         m->cl0[e] = (REAL)vl[0];
         m->cd0[e] = (REAL)vd[0];
+        /* lifting line (jaxflight.core.tables.lifting_line): a0 = the neutral table's slope on the
+         * segment starting at or before the zero-lift angle x_ref; alpha0 = x_ref - C_L(x_ref) / a0
+         * of the blended table (0 for symmetric tables). */
+        double aspect = el[21], eff = el[22], x_ref = el[23];
+        m->omk[e] = 0;
+        m->alpha0[e] = 0;
+        m->induced[e] = 0;
+        if (aspect > 0.0) {
+            int seg = 0;
+            for (int k = 0; k < nk - 1; k++)
+                if (x_ref >= kn[k]) seg = k;
+            double a0 = (cl[seg + 1] - cl[seg]) / (kn[seg + 1] - kn[seg]);
+            a0 = a0 > 0 ? a0 : 0;
+            double induced = 1.0 / (3.14159265358979323846 * eff * aspect);
+            double k_ll = 1.0 / (1.0 + a0 * 57.29577951308232 * induced);
+            double cl_ref = vl[0];
+            for (int k = 0; k < nk - 1; k++)
+                if (x_ref >= kn[k] && x_ref <= kn[k + 1])
+                    cl_ref = vl[k] + (vl[k + 1] - vl[k]) * (x_ref - kn[k]) / (kn[k + 1] - kn[k]);
+            double a0ff = a0 > 0 ? x_ref - cl_ref / a0 : x_ref;
+            m->omk[e] = (REAL)(1.0 - k_ll);
+            m->alpha0[e] = (REAL)(m->symmetric[e] ? 0.0 : a0ff);
+            m->induced[e] = (REAL)induced;
+        }
         double sl_prev = 0.0, sd_prev = 0.0;
         for (int k = 0; k < nk - 1; k++) {
             double w = kn[k + 1] - kn[k];
@@ -136,7 +174,7 @@ static void PREPARE(const double *p, const double *controls, PREP *m)
 static void DERIV(const PREP *m, REAL y[13][BLOCK], REAL dy[13][BLOCK], int nb)
 {
     REAL R[9][BLOCK], vb[3][BLOCK], F[3][BLOCK], M[3][BLOCK], rho[BLOCK], expo[BLOCK], p0[BLOCK];
-    REAL v[3][BLOCK], vn[BLOCK], vc[BLOCK], alpha[BLOCK], xc[BLOCK], cl[BLOCK], cd[BLOCK];
+    REAL v[3][BLOCK], vn[BLOCK], vc[BLOCK], alpha[BLOCK], xc[BLOCK], xe[BLOCK], cl[BLOCK], cd[BLOCK];
     const REAL deg = (REAL)57.29577951308232, tiny = (REAL)1e-12;
 
     FOR_LANES {
@@ -157,6 +195,7 @@ static void DERIV(const PREP *m, REAL y[13][BLOCK], REAL dy[13][BLOCK], int nb)
     }
     const REAL earth = m->earth_radius, g_over_r = m->isa_g_over_r, gas = m->isa_gas;
     const REAL inv_rho_sl = 1 / m->rho_sl, thrust = m->thrust, thrust_lapse = m->thrust_lapse;
+    const REAL prop_thrust = m->prop_thrust, prop_inv_v0 = m->prop_inv_v0, prop_n = m->prop_n;
     FOR_LANES {
         /* ISA: geopotential altitude, layer by comparisons, pressure exponent. */
         REAL hgt = y[2][i];
@@ -192,6 +231,16 @@ static void DERIV(const PREP *m, REAL y[13][BLOCK], REAL dy[13][BLOCK], int nb)
         REAL lapse = EXP(thrust_lapse * LOG(sigma > 0 ? sigma : 1));
         F[0][i] = sigma > 0 ? thrust * lapse : 0;
     }
+    if (prop_thrust > 0) {
+        FOR_LANES { /* propeller: soft minimum of the static thrust and eta P / u */
+            REAL ratio = (vb[0][i] > 0 ? vb[0][i] : 0) * prop_inv_v0;
+            REAL rn = ratio > 0 ? EXP(prop_n * LOG(ratio > 0 ? ratio : 1)) : 0;
+            REAL shape = EXP(-LOG(1 + rn) / prop_n);
+            REAL sigma = rho[i] * inv_rho_sl;
+            REAL lapse = EXP(thrust_lapse * LOG(sigma > 0 ? sigma : 1));
+            F[0][i] += sigma > 0 ? prop_thrust * shape * lapse : 0;
+        }
+    }
     FOR_LANES { F[1][i] = 0; F[2][i] = 0; M[0][i] = 0; M[1][i] = 0; M[2][i] = 0; }
 
     for (int e = 0; e < m->n_el; e++) {
@@ -205,13 +254,22 @@ static void DERIV(const PREP *m, REAL y[13][BLOCK], REAL dy[13][BLOCK], int nb)
             vn[i] = a * nx + b * ny + c * nz;
             vc[i] = a * cx + b * cy + c * cz;
         }
+        if (m->seed_angle) {
+            FOR_LANES { /* the seed's asin(d . n): the flow angle against its component normal to n */
+                REAL a = v[0][i], b = v[1][i], c = v[2][i];
+                REAL w2 = a * a + b * b + c * c - vn[i] * vn[i];
+                vc[i] = SQRT(w2 > 0 ? w2 : 0);
+            }
+        }
         FOR_LANES { /* libm */
             alpha[i] = (vn[i] == 0 && vc[i] == 0) ? 0 : ATAN2(-vn[i], vc[i]) * deg;
         }
         const int sym = m->symmetric[e], nk = m->nk[e];
-        const REAL lo = m->lo[e], hi = m->hi[e];
+        const REAL lo = m->lo[e], hi = m->hi[e], omk = m->omk[e], al0 = m->alpha0[e];
         FOR_LANES {
             REAL x = sym ? FABS(alpha[i]) : alpha[i];
+            x = x - omk * (x - al0);
+            xe[i] = x;
             x = x < lo ? lo : x > hi ? hi : x;
             xc[i] = x;
             cl[i] = m->cl0[e];
@@ -227,10 +285,11 @@ static void DERIV(const PREP *m, REAL y[13][BLOCK], REAL dy[13][BLOCK], int nb)
             }
         }
         const REAL cd90 = m->cd90[e], cd0p = m->cd0p[e], inv_blend = m->inv_blend[e], qsa = (REAL)0.5 * m->area[e];
+        const REAL induced = m->induced[e];
         const int cliff = m->seed_cliff[e];
         FOR_LANES {
-            REAL al = alpha[i], x = sym ? FABS(al) : al;
-            REAL lift_c = (sym && al < 0) ? -cl[i] : cl[i], drag_c = cd[i];
+            REAL al = alpha[i], x = xe[i];
+            REAL lift_c = (sym && al < 0) ? -cl[i] : cl[i], drag_c = cd[i] + induced * cl[i] * cl[i];
             REAL un = vn[i], uc = vc[i];
             REAL hyp2 = un * un + uc * uc;
             REAL ih = hyp2 > 0 ? 1 / SQRT(hyp2) : 0;

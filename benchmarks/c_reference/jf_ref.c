@@ -6,9 +6,11 @@
  *   jf_rollout_f64(...)
  * params (double): [E, K, mass, max_thrust, thrust_lapse, gravity, inertia (9), inertia_inv (9),
  *   isa_base (5), isa_T (5), isa_p (5), isa_lapse (5), R_air, g0/R_air, earth_radius, rho_SL,
+ *   power, propeller_efficiency, static_thrust, throttle_exponent, propeller_exponent, seed_angle,
  *   then per element (E blocks of JF_EL_HEADER + 7K): r (3), incidence, dihedral, area,
  *   deflection_mix (4), incidence_mix (4), symmetric, seed_cliff, cd90, cd0_plate, blend_deg,
- *   n_knots, 0 (pad), knots (K), cl rows neutral/down/up (3K), cd rows (3K)] (SI, angles in rad,
+ *   n_knots, 0 (pad), aspect_ratio, span_efficiency, zero_lift_alpha [deg],
+ *   knots (K), cl rows neutral/down/up (3K), cd rows (3K)] (SI, angles in rad,
  *   table angles in deg). controls (double): throttle, aileron, elevator, rudder, flap.
  * state: 13 rows of n lanes: position (3, world), velocity (3, world), quaternion (4), omega (3, body).
  */
@@ -31,7 +33,7 @@ JF_SIMD double log(double);
 #define JF_MAX_EL 16
 #define JF_MAX_K 32
 #define JF_ISA_LAYERS 5
-#define JF_EL_HEADER 21
+#define JF_EL_HEADER 24
 #define BLOCK 128
 
 int jf_block(void) { return BLOCK; }

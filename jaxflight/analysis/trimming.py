@@ -335,7 +335,7 @@ def body_loads_by_element(aircraft: Aircraft, v_air: m.Vec, omega: m.Vec, contro
     from jaxflight.core.aero import body_loads
 
     split = {k: jax.tree_util.tree_map(lambda x: x[:, None], getattr(aircraft, k)) for k in _ELEMENT_FIELDS}
-    per_element = aircraft.replace(**split, max_thrust=jnp.zeros_like(aircraft.max_thrust))
+    per_element = aircraft.without_engine().replace(**split)
     axes = jax.tree_util.tree_map(lambda _: None, per_element)
     axes = axes.replace(**{k: jax.tree_util.tree_map(lambda _: 0, split[k]) for k in _ELEMENT_FIELDS})
 
@@ -344,7 +344,7 @@ def body_loads_by_element(aircraft: Aircraft, v_air: m.Vec, omega: m.Vec, contro
         return force, moment, stall, alpha[0]
 
     force, moment, stall, alpha = jax.vmap(one, in_axes=(axes,))(per_element)
-    thrust = thrust_force(aircraft, controls.throttle, density)
+    thrust = thrust_force(aircraft, controls.throttle, density, v_air[0])
     force = (thrust + jnp.sum(force[0]), jnp.sum(force[1]), jnp.sum(force[2]))
     return force, tuple(jnp.sum(c) for c in moment), jnp.any(stall), alpha
 
@@ -700,7 +700,7 @@ def _finish_point(aircraft, cond, atmosphere, z_star, residual, converged, *, mo
                 alpha=alpha, beta=beta, pitch=theta, bank_angle=bank + zero, turn_rate=turn_rate + zero,
                 airspeed=cond.airspeed, altitude=cond.altitude, flight_path_angle=cond.flight_path_angle,
                 load_factor=jnp.where(lift[2] < 0.0, -lift_g, lift_g),
-                thrust=thrust_force(aircraft, throttle, atmosphere.density(cond.altitude)))
+                thrust=thrust_force(aircraft, throttle, atmosphere.density(cond.altitude), v_body[0]))
 
 
 _SOLVERS = {"broyden": _broyden_lm, "newton": _newton_lm}

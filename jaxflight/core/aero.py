@@ -7,12 +7,18 @@ Per element e, in the body frame:
   3. angle of attack  alpha_e = atan2(-v_e . n_e, v_e . c_e), the angle of the
      flow in the element's (chord, normal) plane, in (-180, 180] deg. With no
      spanwise flow this is the seed's asin(d . n) (d = -v/|v|, the drag
-     direction); unlike it, it tells forward from reverse flow;
-  4. C_L, C_D from the element's table at alpha_e and its flap deflection;
+     direction); unlike it, it tells forward from reverse flow. The seed's
+     own angle, asin(d . n) in [-90, 90] deg, is ``Aircraft.angle_of_attack
+     = "seed"`` (``jf.bourg("seed")``); it differs as soon as the flow has a
+     spanwise component (sideslip on a wing, angle of attack on the fin);
+  4. C_L, C_D from the element's table at alpha_e and its flap deflection
+     (finite-wing coefficients for elements with an aspect ratio:
+     ``jaxflight.core.tables``);
   5. drag along d, lift along the component of n_e normal to d (the seed's
      (d x n) x d), both scaled by q S = 0.5 rho |v_e|^2 S;
   6. moment r_e x F_e about the CG.
-Thrust acts along body +x through the CG. Gravity is added in the world frame
+Thrust (``thrust_force``: the seed's constant-thrust engine and/or a
+propeller, ``propeller_thrust``) acts along body +x through the CG. Gravity is added in the world frame
 by ``jaxflight.sim.loads``.
 
 Values and gradients are finite at zero airspeed, with the flow along an
@@ -46,12 +52,57 @@ def clipped_controls(controls: Controls) -> Controls:
     )
 
 
-def thrust_force(aircraft: Aircraft, throttle, density):
-    """Thrust [N] along body +x: throttle * max_thrust * (rho / rho_SL)^thrust_lapse."""
-    sigma = density / SEA_LEVEL_DENSITY
-    positive = sigma > 0.0
-    lapse = jnp.where(positive, jnp.exp(aircraft.thrust_lapse * jnp.log(jnp.where(positive, sigma, 1.0))), 0.0)
-    return jnp.clip(throttle, 0.0, 1.0) * aircraft.max_thrust * lapse
+def _power(x, exponent):
+    """x^exponent for x >= 0 (0 at x = 0), with finite values and gradients everywhere."""
+    positive = x > 0.0
+    return jnp.where(positive, jnp.exp(exponent * jnp.log(jnp.where(positive, x, 1.0))), 0.0)
+
+
+def thrust_force(aircraft: Aircraft, throttle, density, airspeed):
+    """Thrust [N] along body +x of both engine models, summed.
+
+        T = (rho / rho_SL)^k [delta T_max + P(delta, V)]
+
+    with delta the throttle clipped to [0, 1], k = ``thrust_lapse``, T_max =
+    ``max_thrust`` (the seed's constant-thrust engine) and P the propeller
+    (``propeller_thrust``; zero without one).
+
+    Args:
+      aircraft: one aircraft; throttle: () [0, 1]; density: () [kg/m^3];
+      airspeed: () axial airspeed, the body-x component of the air velocity
+        [m/s] (negative values count as 0); the constant-thrust engine ignores it.
+    Returns:
+      () thrust [N].
+    """
+    lapse = _power(density / SEA_LEVEL_DENSITY, aircraft.thrust_lapse)
+    delta = jnp.clip(throttle, 0.0, 1.0)
+    return lapse * (delta * aircraft.max_thrust + propeller_thrust(aircraft, delta, airspeed))
+
+
+def propeller_thrust(aircraft: Aircraft, throttle, airspeed):
+    """Propeller thrust at sea-level density [N]: a smooth minimum of the static limit and eta P / V.
+
+        T = delta^gamma T_s (1 + (V / V0)^n)^(-1/n),   V0 = eta P / T_s
+
+    T_s = ``static_thrust``, P = ``power``, eta = ``propeller_efficiency``,
+    gamma = ``throttle_exponent``, n = ``propeller_exponent``, V = max(airspeed, 0).
+    At V = 0 it is T_s; for V >> V0 it tends to eta P / V (the power-limited
+    thrust of a propeller of efficiency eta); it never exceeds
+    min(T_s, eta P / V), and is 2^(-1/n) of it at the corner V = V0 (n -> inf:
+    the sharp minimum, e.g. McCormick, Aerodynamics, Aeronautics and Flight
+    Mechanics, 2nd ed., ch. 6: thrust available of a propeller). Smooth in V
+    (finite derivative 0 at V = 0 for n > 1) and in throttle (gamma >= 1).
+    Zero when P or T_s is 0.
+
+    Args:
+      throttle: () [0, 1] (clipped by the caller); airspeed: () axial [m/s].
+    """
+    t_s, eta_p = aircraft.static_thrust, aircraft.propeller_efficiency * aircraft.power
+    on = (t_s > 0.0) & (eta_p > 0.0)
+    ratio = jnp.maximum(airspeed, 0.0) * t_s / jnp.where(on, eta_p, 1.0)  # V / V0
+    n = aircraft.propeller_exponent
+    shape = jnp.exp(-jnp.log1p(_power(ratio, n)) / n)
+    return jnp.where(on, _power(throttle, aircraft.throttle_exponent) * t_s * shape, 0.0)
 
 
 def body_loads(aircraft: Aircraft, v_air: m.Vec, omega: m.Vec, controls: Controls, density):
@@ -72,7 +123,8 @@ def body_loads(aircraft: Aircraft, v_air: m.Vec, omega: m.Vec, controls: Control
     u = clipped_controls(controls)
     surfaces = (u.aileron, u.elevator, u.rudder, u.flap)
     normal0, chord0 = aircraft.element_axes()
-    force = (thrust_force(aircraft, u.throttle, density), 0.0, 0.0)
+    force = (thrust_force(aircraft, u.throttle, density, v_air[0]), 0.0, 0.0)
+    seed_angle = aircraft.angle_of_attack == "seed"
     moment = (0.0, 0.0, 0.0)
     stall = jnp.asarray(False)
     alphas = []
@@ -86,17 +138,26 @@ def body_loads(aircraft: Aircraft, v_air: m.Vec, omega: m.Vec, controls: Control
         c = m.add(m.scale(cos_t, c0), m.scale(-sin_t, n0))
 
         un, uc, v2 = m.dot(v, n), m.dot(v, c), m.dot(v, v)
+        flow_n, flow_c = un, uc  # the flow's components whose angle is the angle of attack
+        if seed_angle:
+            # the seed's asin(d . n), d = -v/|v|: the angle of (sqrt(V^2 - (v.n)^2), -v.n) / V
+            has_v = v2 > _TINY_SPEED2
+            inv_speed = jnp.where(has_v, m.rsqrt(jnp.where(has_v, v2, 1.0)), 0.0)
+            span2 = jnp.maximum(v2 - un * un, 0.0)
+            has_span = span2 > 0.0
+            along = jnp.where(has_span, span2 * m.rsqrt(jnp.where(has_span, span2, 1.0)), 0.0)
+            flow_n, flow_c = un * inv_speed, jnp.where(has_v, along * inv_speed, 1.0)
         # Direction of the flow in the element's (chord, normal) plane. Below the loads' threshold
         # the components are scaled up first (2^40), so that the reported angle stays the true
         # atan2 down to ~1e-30 m/s at the price of a select, not of a second square root.
-        has_plane = un * un + uc * uc > _TINY_SPEED2
+        has_plane = flow_n * flow_n + flow_c * flow_c > _TINY_SPEED2
         scale = jnp.where(has_plane, 1.0, 2.0**40)
-        un_s, uc_s = un * scale, uc * scale
+        un_s, uc_s = flow_n * scale, flow_c * scale
         plane2 = un_s * un_s + uc_s * uc_s
         nonzero = plane2 > 0.0
         inv_plane = jnp.where(nonzero, m.rsqrt(jnp.where(nonzero, plane2, 1.0)), 0.0)
         sin_dir, cos_dir = -un_s * inv_plane, jnp.where(nonzero, uc_s * inv_plane, 1.0)
-        alpha = m.unit_angle(sin_dir, cos_dir, -un, uc) * _RAD2DEG
+        alpha = m.unit_angle(sin_dir, cos_dir, -flow_n, flow_c) * _RAD2DEG
         sin_a, cos_a = jnp.where(has_plane, sin_dir, 0.0), jnp.where(has_plane, cos_dir, 1.0)
         alphas.append(alpha)
 

@@ -22,6 +22,8 @@ import jax.numpy as jnp
 from jaxflight.core.pytree import pytree_dataclass, static_field
 from jaxflight.core.tables import TableArrays
 
+#: ``Aircraft.angle_of_attack`` choices.
+ANGLE_OF_ATTACK_MODELS = ("flow_plane", "seed")
 #: Order of the control axes in ``deflection_mix`` / ``incidence_mix``.
 CONTROL_AXES = ("aileron", "elevator", "rudder", "flap")
 
@@ -47,8 +49,18 @@ class Aircraft:
       tables: ``TableArrays`` with leading axis E
       stall_check: (E,) 1.0 for main-wing elements watched for stall, else 0.0
       stall_alpha: (E, 2) (negative, positive) critical angles of attack [deg]
-      max_thrust: () thrust at full throttle and sea-level density [N]
-      thrust_lapse: () exponent k in thrust = throttle * max_thrust * (rho / rho_SL)^k
+      max_thrust: () constant-thrust engine (the seed's): thrust at full
+        throttle and sea-level density [N] (0: none)
+      thrust_lapse: () exponent k of the density lapse (rho / rho_SL)^k of
+        both engines' thrust
+      power: () propeller engine: shaft power at full throttle, sea level [W] (0: none)
+      propeller_efficiency: () eta, thrust power / shaft power at cruise [-]
+      static_thrust: () propeller thrust at zero airspeed, full throttle, sea level [N]
+      throttle_exponent: () gamma: the propeller's power and static thrust
+        scale with throttle^gamma [-]
+      propeller_exponent: () n of the propeller's soft minimum
+        T = T_static (1 + (V / V0)^n)^(-1/n), V0 = eta P / T_static [-]
+        (``jaxflight.core.aero.propeller_thrust``)
 
     Derived (by ``with_mass_properties``):
       mass: () total mass [kg]
@@ -60,6 +72,10 @@ class Aircraft:
     Static:
       name: the aircraft's name
       element_names: (E,) names of the elements
+      angle_of_attack: "flow_plane" (default): the flow angle in each
+        element's (chord, normal) plane, atan2(-v.n, v.c); "seed": the seed's
+        asin(d.n) with d = -v/|v| the drag direction (the two differ as soon
+        as there is spanwise flow, e.g. in sideslip).
     """
 
     element_mass: jnp.ndarray
@@ -75,6 +91,11 @@ class Aircraft:
     stall_alpha: jnp.ndarray
     max_thrust: jnp.ndarray
     thrust_lapse: jnp.ndarray
+    power: jnp.ndarray
+    propeller_efficiency: jnp.ndarray
+    static_thrust: jnp.ndarray
+    throttle_exponent: jnp.ndarray
+    propeller_exponent: jnp.ndarray
     mass: jnp.ndarray = None
     cg: jnp.ndarray = None
     r: jnp.ndarray = None
@@ -82,6 +103,7 @@ class Aircraft:
     inertia_inv: jnp.ndarray = None
     name: str = static_field(default="aircraft")
     element_names: tuple = static_field(default=())
+    angle_of_attack: str = static_field(default="flow_plane")
 
     @property
     def num_elements(self) -> int:
@@ -95,6 +117,12 @@ class Aircraft:
         """
         mass, cg, r, inertia = mass_properties(self.element_mass, self.element_position, self.element_inertia)
         return self.replace(mass=mass, cg=cg, r=r, inertia=inertia, inertia_inv=jnp.linalg.inv(inertia))
+
+    def without_engine(self) -> Aircraft:
+        """This aircraft with both engines removed (zero thrust at any throttle)."""
+        zero = jnp.zeros_like(self.max_thrust)
+        return self.replace(max_thrust=zero, power=jnp.zeros_like(self.power),
+                            static_thrust=jnp.zeros_like(self.static_thrust))
 
     def element_axes(self):
         """Unit normal and chord (leading-edge) direction of each element, body frame.

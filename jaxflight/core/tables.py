@@ -27,6 +27,28 @@ reproduces the seed's cliff instead (C_L = 0, C_D = 0.5 outside the range).
 
 A *symmetric* table (the seed's fin) is given against |alpha|; C_L takes the
 sign of alpha (negative for alpha < 0, the seed's rule).
+
+Finite wings (optional, per element: ``aspect_ratio`` AR > 0 and span
+efficiency e). A table holds *section* (2-D) coefficients; an element that is
+part of a lifting surface of aspect ratio AR sees, by Prandtl's lifting-line
+theory (Anderson, Fundamentals of Aerodynamics, 6th ed., sec. 5.3, eqs. 5.62
+and 5.70, there with e = e1 for the slope), an induced angle
+alpha_i = C_L / (pi e AR) [rad] and an induced drag C_D,i = C_L alpha_i:
+
+    alpha_eff = alpha0 + k (alpha - alpha0),   k = 1 / (1 + a0 / (pi e AR))
+    C_L = C_L,table(alpha_eff),   C_D = C_D,table(alpha_eff) + C_L^2 / (pi e AR)
+
+with a0 [1/rad] the neutral section's lift slope at its zero-lift angle
+(``zero_lift_alpha``, found on the host where the neutral C_L crosses zero)
+and alpha0 the zero-lift angle at the current flap deflection, extrapolated
+from the table at that angle with the slope a0 (0 for symmetric tables). On
+the linear part of the table this gives exactly the lifting-line slope
+a = a0 / (1 + a0 / (pi e AR)) and alpha - alpha_eff = C_L / (pi e AR); the
+stall moves to a geometric angle larger by the induced angle, C_L,max is
+kept. Beyond the table (flat plate) nothing changes: the blend weight is
+measured in alpha_eff, the plate's coefficients use the geometric angle.
+AR = 0 leaves the section coefficients as they are (the seed's model,
+exactly: k = 1 and C_D,i = 0).
 """
 
 from __future__ import annotations
@@ -109,6 +131,12 @@ class TableArrays:
       symmetric: (E,) 1.0 for a table in |alpha| with odd C_L, else 0.0.
       seed_cliff: (E,) 1.0 for the seed's cliff outside the range, else 0.0.
       cd90, cd0_plate, blend_deg: (E,) flat-plate model parameters.
+      zero_lift_alpha: (E,) angle where the neutral C_L crosses zero [deg]
+        (0 for symmetric tables): where the lifting-line slope a0 is taken.
+      aspect_ratio: (E,) aspect ratio of the lifting surface the element
+        belongs to (b^2 / S of the whole wing, not of the panel); 0: section
+        coefficients, no finite-wing correction.
+      span_efficiency: (E,) span efficiency e (1: elliptic loading) [-].
     """
 
     knots: jnp.ndarray
@@ -121,10 +149,43 @@ class TableArrays:
     cd90: jnp.ndarray
     cd0_plate: jnp.ndarray
     blend_deg: jnp.ndarray
+    zero_lift_alpha: jnp.ndarray
+    aspect_ratio: jnp.ndarray
+    span_efficiency: jnp.ndarray
 
 
-def stack_tables(tables: Sequence[CoefficientTable]) -> TableArrays:
-    """Pad and stack per-element tables into one ``TableArrays`` (NumPy float64 leaves)."""
+def zero_lift_angle(table: CoefficientTable) -> float:
+    """Where the neutral C_L crosses zero [deg], by linear interpolation (0 for symmetric tables).
+
+    Of several crossings the one nearest 0 deg on a rising segment; without a
+    rising crossing, the table's angle nearest 0 deg (clipped to its range);
+    0 for a table without lift.
+    """
+    a, cl = np.asarray(table.alpha_deg, np.float64), np.asarray(table.cl[0], np.float64)
+    if table.symmetric or not np.any(cl):
+        return 0.0
+    crossings = []
+    for k in range(len(a) - 1):
+        if cl[k] == 0.0 and (k == 0 or cl[k] > cl[k - 1] or cl[k + 1] > cl[k]):
+            crossings.append(a[k])
+        elif cl[k] < 0.0 < cl[k + 1]:
+            crossings.append(a[k] - cl[k] * (a[k + 1] - a[k]) / (cl[k + 1] - cl[k]))
+    if cl[-1] == 0.0 and len(a) > 1 and cl[-1] > cl[-2]:
+        crossings.append(a[-1])
+    if not crossings:
+        return float(np.clip(0.0, a[0], a[-1]))
+    return float(min(crossings, key=abs))
+
+
+def stack_tables(tables: Sequence[CoefficientTable], aspect_ratio=None, span_efficiency=None) -> TableArrays:
+    """Pad and stack per-element tables into one ``TableArrays`` (NumPy float64 leaves).
+
+    ``aspect_ratio``, ``span_efficiency``: (E,) per element (default 0: section
+    coefficients, and 1).
+    """
+    n = len(tables)
+    aspect_ratio = np.zeros(n) if aspect_ratio is None else np.asarray(aspect_ratio, np.float64)
+    span_efficiency = np.ones(n) if span_efficiency is None else np.asarray(span_efficiency, np.float64)
     k_max = max(len(t.alpha_deg) for t in tables)
     knots, cls, cds = [], [], []
     for t in tables:
@@ -144,6 +205,9 @@ def stack_tables(tables: Sequence[CoefficientTable]) -> TableArrays:
         cd90=np.array([t.cd90 for t in tables], np.float64),
         cd0_plate=np.array([t.cd0_plate for t in tables], np.float64),
         blend_deg=np.array([t.blend_deg for t in tables], np.float64),
+        zero_lift_alpha=np.array([zero_lift_angle(t) for t in tables], np.float64),
+        aspect_ratio=aspect_ratio,
+        span_efficiency=span_efficiency,
     )
 
 
@@ -230,6 +294,36 @@ def _smoothstep(u):
     return u * u * (3.0 - 2.0 * u)
 
 
+_DEG_PER_RAD = 180.0 / np.pi
+
+
+def lifting_line(table: TableArrays, e: int, down, up):
+    """Lifting-line quantities of element ``e`` at flap deflection (down, up) (see the module doc).
+
+    Args:
+      table: the aircraft's ``TableArrays``; e: static element index.
+      down, up: () flap deflection towards the down / up table, each in [0, 1].
+    Returns:
+      (one_minus_k, alpha0_deg, induced): 1 - k with k = 1 / (1 + a0 / (pi e AR));
+      the zero-lift angle at this deflection [deg]; 1 / (pi e AR) (0 without
+      a finite wing, and then 1 - k = 0 exactly).
+    """
+    knots, rows = table.knots[e], table.cl[e]
+    x_ref = table.zero_lift_alpha[e]
+    ds = _slope_changes(knots, rows[0])
+    # slope of the neutral table on the segment that starts at or before x_ref [1/deg]
+    a0_deg = jnp.maximum(sum(ds[k] * (x_ref >= knots[k]) for k in range(knots.shape[-1] - 1)), 0.0)
+    span = table.span_efficiency[e] * table.aspect_ratio[e]
+    finite = span > 0.0
+    induced = jnp.where(finite, 1.0 / (np.pi * jnp.where(finite, span, 1.0)), 0.0)
+    one_minus_k = 1.0 - 1.0 / (1.0 + a0_deg * _DEG_PER_RAD * induced)
+    cl_ref = _blend(jnp.stack([_ramp_sum(x_ref, knots, rows[j]) for j in range(3)]), down, up)
+    sloped = a0_deg > 0.0
+    alpha0 = x_ref - jnp.where(sloped, cl_ref / jnp.where(sloped, a0_deg, 1.0), 0.0)
+    alpha0 = (1.0 - table.symmetric[e]) * alpha0
+    return one_minus_k, alpha0, induced
+
+
 def element_coefficients(alpha_deg, sin_alpha, cos_alpha, deflection, table: TableArrays, e: int):
     """C_L and C_D of element ``e`` at one angle of attack and deflection.
 
@@ -251,10 +345,14 @@ def element_coefficients(alpha_deg, sin_alpha, cos_alpha, deflection, table: Tab
     d = jnp.clip(deflection, -1.0, 1.0)
     down = jnp.maximum(d, 0.0)
     up = jnp.maximum(-d, 0.0)
+    # finite wing: the table is read at the effective angle (a no-op without one: 1 - k = 0)
+    one_minus_k, alpha0, induced = lifting_line(table, e, down, up)
+    x = x - one_minus_k * (x - alpha0)
 
     xc = jnp.clip(x, table.alpha_min[e], table.alpha_max[e])
     cl_t = odd_sign * _blended_lookup(xc, down, up, knots, table.cl[e])
     cd_t = _blended_lookup(xc, down, up, knots, table.cd[e])
+    cd_t = cd_t + induced * cl_t * cl_t
 
     beyond = jnp.maximum(x - table.alpha_max[e], table.alpha_min[e] - x)
     w = _smoothstep(beyond / table.blend_deg[e])

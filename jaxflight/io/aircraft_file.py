@@ -12,9 +12,17 @@ Format (see ``jaxflight/data/bourg.toml`` for a full example)::
     mass = "slug"      # slug | kg | lb
     force = "lbf"      # lbf | N
     angle = "deg"      # deg | rad (table angles are always degrees)
-    [propulsion]
-    max_thrust = 3000.0
-    thrust_lapse = 1.0            # optional, thrust ~ (rho / rho_SL)^thrust_lapse
+      power = "hp"     # optional: W (default) | kW | hp, for propulsion.power
+    [aerodynamics]     # optional
+    angle_of_attack = "flow_plane"  # or "seed": the seed's asin(d . n) (jaxflight.core.aero)
+    [propulsion]       # one engine or both (their thrusts add)
+    max_thrust = 3000.0           # the seed's constant-thrust engine (force unit)
+    thrust_lapse = 1.0            # optional, thrust ~ (rho / rho_SL)^thrust_lapse (both engines)
+    # power = 160.0               # a propeller instead (jaxflight.core.aero.propeller_thrust):
+    # static_thrust = 2000.0      #   shaft power (units.power), static thrust (force unit),
+    # propeller_efficiency = 0.8  #   optional eta (0, 1], default 0.8
+    # throttle_exponent = 1.0     #   optional gamma >= 1: thrust ~ throttle^gamma
+    # propeller_exponent = 4.0    #   optional n >= 1 of the soft minimum of T_s and eta P / V
     [tables.wing]                 # one or more named tables
     alpha = [-8, -4, 0, ...]      # degrees, strictly increasing
     cl = [...]                    # flaps neutral; cl_down, cl_up optional
@@ -32,6 +40,8 @@ Format (see ``jaxflight/data/bourg.toml`` for a full example)::
     table = "wing"                # a table name, or "none" (no aerodynamic force)
     # drag_coefficient = 0.3      # instead of table: a drag-only element
     stall_warning = true          # optional: watched by the stall flag
+    aspect_ratio = 5.77           # optional: finite-wing coefficients (jaxflight.core.tables),
+    span_efficiency = 0.85        #   AR of the whole surface (b^2 / S); e in (0, 1], default 1
     deflection = { aileron = 1.0 }        # optional: control -> flap deflection
     rotation = { rudder = -15.0 }         # optional: control -> incidence change (angle unit)
 """
@@ -45,25 +55,30 @@ from typing import Any
 
 import numpy as np
 
-from jaxflight.core.aircraft import CONTROL_AXES, Aircraft
-from jaxflight.core.tables import OUTSIDE_MODELS, CoefficientTable, stack_tables
+from jaxflight.core.aircraft import ANGLE_OF_ATTACK_MODELS, CONTROL_AXES, Aircraft
+from jaxflight.core.tables import OUTSIDE_MODELS, CoefficientTable, lifting_line, stack_tables
 
 FT = 0.3048
 LENGTH_UNITS = {"m": 1.0, "ft": FT, "in": 0.0254}
 MASS_UNITS = {"kg": 1.0, "slug": 14.593902937206364, "lb": 0.45359237}
 FORCE_UNITS = {"N": 1.0, "lbf": 4.4482216152605}
 ANGLE_UNITS = {"deg": math.pi / 180.0, "rad": 1.0}
+POWER_UNITS = {"W": 1.0, "kW": 1000.0, "hp": 745.69987158227022}  # mechanical horsepower
 
-_TOP_FIELDS = {"name", "description", "units", "propulsion", "tables", "elements"}
+_TOP_FIELDS = {"name", "description", "units", "aerodynamics", "propulsion", "tables", "elements"}
 _UNIT_FIELDS = {"length": LENGTH_UNITS, "mass": MASS_UNITS, "force": FORCE_UNITS, "angle": ANGLE_UNITS}
-_PROPULSION_FIELDS = {"max_thrust", "thrust_lapse"}
+_OPTIONAL_UNIT_FIELDS = {"power": (POWER_UNITS, "W")}
+_AERODYNAMICS_FIELDS = {"angle_of_attack", "description"}
+_PROPULSION_FIELDS = {"max_thrust", "thrust_lapse", "power", "static_thrust", "propeller_efficiency",
+                      "throttle_exponent", "propeller_exponent", "description"}
 _TABLE_FIELDS = {
     "alpha", "cl", "cd", "cl_down", "cl_up", "cd_down", "cd_up",
     "symmetric", "outside", "cd90", "cd0_plate", "blend_deg", "description",
 }
 _ELEMENT_FIELDS = {
     "name", "mass", "position", "inertia", "incidence", "dihedral", "area", "table",
-    "drag_coefficient", "stall_warning", "deflection", "rotation", "description",
+    "drag_coefficient", "stall_warning", "deflection", "rotation", "description", "aspect_ratio",
+    "span_efficiency",
 }
 
 
@@ -198,6 +213,39 @@ def _read_table(chk: _Checker, name: str, spec: dict) -> CoefficientTable:
     )
 
 
+def _read_propulsion(chk: _Checker, prop: dict, scale: dict) -> dict:
+    """The engine fields of ``Aircraft`` (SI) from the [propulsion] table."""
+    where = "propulsion."
+    propeller_keys = {"power", "static_thrust", "propeller_efficiency", "throttle_exponent", "propeller_exponent"}
+    extra = sorted(propeller_keys & set(prop)) if "power" not in prop else []
+    if extra:
+        chk.fail(f"{where}{extra[0]}", "is a propeller field; give power (and static_thrust) too, or remove it")
+    if "max_thrust" not in prop and "power" not in prop:
+        chk.fail(f"{where}max_thrust", "missing; give max_thrust (a constant-thrust engine) or power and "
+                 "static_thrust (a propeller)")
+    max_thrust = chk.number(prop, "max_thrust", where, 0.0, nonnegative=True) * scale["force"]
+    out = dict(max_thrust=max_thrust, thrust_lapse=chk.number(prop, "thrust_lapse", where, 1.0, nonnegative=True),
+               power=0.0, static_thrust=0.0, propeller_efficiency=0.8, throttle_exponent=1.0,
+               propeller_exponent=4.0)
+    if "power" not in prop:
+        return out
+    out["power"] = chk.number(prop, "power", where, positive=True) * scale["power"]
+    if "static_thrust" not in prop:
+        chk.fail(f"{where}static_thrust", "missing: a propeller needs its static thrust (force unit), e.g. "
+                 "from a static run-up or momentum theory")
+    out["static_thrust"] = chk.number(prop, "static_thrust", where, positive=True) * scale["force"]
+    eta = chk.number(prop, "propeller_efficiency", where, 0.8, positive=True)
+    if eta > 1.0:
+        chk.fail(f"{where}propeller_efficiency", f"must be in (0, 1], got {eta}")
+    out["propeller_efficiency"] = eta
+    for key, default in (("throttle_exponent", 1.0), ("propeller_exponent", 4.0)):
+        value = chk.number(prop, key, where, default)
+        if value < 1.0:
+            chk.fail(f"{where}{key}", f"must be >= 1 (finite gradients at zero), got {value}")
+        out[key] = value
+    return out
+
+
 def _control_mix(chk: _Checker, spec: dict, key: str, where: str, scale: float) -> np.ndarray:
     mix = chk.table(spec, key, where, required=False)
     out = np.zeros(len(CONTROL_AXES))
@@ -221,19 +269,30 @@ def aircraft_from_dict(data: dict[str, Any], source: str = "<dict>") -> Aircraft
     chk.known(data, _TOP_FIELDS, "")
     name = chk.string(data, "name", "")
     units = chk.table(data, "units", "")
-    chk.known(units, set(_UNIT_FIELDS), "units.")
+    chk.known(units, set(_UNIT_FIELDS) | set(_OPTIONAL_UNIT_FIELDS), "units.")
     scale = {}
     for key, options in _UNIT_FIELDS.items():
         unit = chk.string(units, key, "units.")
         if unit not in options:
             chk.fail(f"units.{key}", f"unknown unit {unit!r}; use one of {', '.join(options)}")
         scale[key] = options[unit]
+    for key, (options, default) in _OPTIONAL_UNIT_FIELDS.items():
+        unit = chk.string(units, key, "units.", default)
+        if unit not in options:
+            chk.fail(f"units.{key}", f"unknown unit {unit!r}; use one of {', '.join(options)}")
+        scale[key] = options[unit]
     length, mass_unit, angle = scale["length"], scale["mass"], scale["angle"]
+
+    aero_spec = chk.table(data, "aerodynamics", "", required=False)
+    chk.known(aero_spec, _AERODYNAMICS_FIELDS, "aerodynamics.")
+    angle_of_attack = chk.string(aero_spec, "angle_of_attack", "aerodynamics.", "flow_plane")
+    if angle_of_attack not in ANGLE_OF_ATTACK_MODELS:
+        chk.fail("aerodynamics.angle_of_attack",
+                 f"must be one of {', '.join(ANGLE_OF_ATTACK_MODELS)}, got {angle_of_attack!r}")
 
     prop = chk.table(data, "propulsion", "")
     chk.known(prop, _PROPULSION_FIELDS, "propulsion.")
-    max_thrust = chk.number(prop, "max_thrust", "propulsion.", nonnegative=True) * scale["force"]
-    thrust_lapse = chk.number(prop, "thrust_lapse", "propulsion.", 1.0, nonnegative=True)
+    engine = _read_propulsion(chk, prop, scale)
 
     tables_spec = chk.table(data, "tables", "", required=False)
     tables = {tname: _read_table(chk, tname, spec) for tname, spec in tables_spec.items()}
@@ -245,7 +304,8 @@ def aircraft_from_dict(data: dict[str, Any], source: str = "<dict>") -> Aircraft
         chk.fail("elements", "must be a non-empty array of tables ([[elements]] ...)")
 
     cols: dict[str, list] = {k: [] for k in (
-        "mass", "position", "inertia", "incidence", "dihedral", "area", "deflection", "rotation", "stall")}
+        "mass", "position", "inertia", "incidence", "dihedral", "area", "deflection", "rotation", "stall",
+        "aspect_ratio", "span_efficiency")}
     element_tables, names = [], []
     for i, spec in enumerate(elements):
         where = f"elements[{i}]."
@@ -276,8 +336,20 @@ def aircraft_from_dict(data: dict[str, Any], source: str = "<dict>") -> Aircraft
         cols["deflection"].append(_control_mix(chk, spec, "deflection", where, 1.0))
         cols["rotation"].append(_control_mix(chk, spec, "rotation", where, angle))
         cols["stall"].append(float(chk.boolean(spec, "stall_warning", where, False)))
+        if "span_efficiency" in spec and "aspect_ratio" not in spec:
+            chk.fail(f"{where}span_efficiency", "needs aspect_ratio too (a finite wing); add it or remove this")
+        aspect = chk.number(spec, "aspect_ratio", where, 0.0, positive="aspect_ratio" in spec)
+        if aspect > 0.0 and (table is _NO_AERO or not np.any(table.cl)):
+            chk.fail(f"{where}aspect_ratio", "only a lifting element (a table with C_L) can have a finite-wing "
+                     "aspect ratio; remove it from this drag-only element")
+        efficiency = chk.number(spec, "span_efficiency", where, 1.0, positive=True)
+        if efficiency > 1.0:
+            chk.fail(f"{where}span_efficiency", f"must be in (0, 1] (1: elliptic loading), got {efficiency}")
+        cols["aspect_ratio"].append(aspect)
+        cols["span_efficiency"].append(efficiency)
 
-    stall_alpha = np.array([t.critical_angles_deg for t in element_tables])
+    tables = stack_tables(element_tables, cols["aspect_ratio"], cols["span_efficiency"])
+    stall_alpha = stall_angles(element_tables, tables)
     aircraft = Aircraft(
         element_mass=np.array(cols["mass"]),
         element_position=np.stack(cols["position"]),
@@ -287,15 +359,30 @@ def aircraft_from_dict(data: dict[str, Any], source: str = "<dict>") -> Aircraft
         area=np.array(cols["area"]),
         deflection_mix=np.stack(cols["deflection"]),
         incidence_mix=np.stack(cols["rotation"]),
-        tables=stack_tables(element_tables),
+        tables=tables,
         stall_check=np.array(cols["stall"]),
         stall_alpha=stall_alpha,
-        max_thrust=np.asarray(max_thrust),
-        thrust_lapse=np.asarray(thrust_lapse),
+        **{k: np.asarray(v) for k, v in engine.items()},
         name=name,
         element_names=tuple(names),
+        angle_of_attack=angle_of_attack,
     )
     return _to_jax(aircraft).with_mass_properties()
+
+
+def stall_angles(element_tables, tables) -> np.ndarray:
+    """(E, 2) critical angles of attack [deg] of each element, flaps neutral.
+
+    The section's (``CoefficientTable.critical_angles_deg``), or on a finite
+    wing the geometric angle that reaches it: alpha0 + (alpha_crit - alpha0) / k
+    (``jaxflight.core.tables.lifting_line``).
+    """
+    out = np.array([t.critical_angles_deg for t in element_tables], np.float64)
+    for e in range(len(element_tables)):
+        one_minus_k, alpha0, _ = (float(x) for x in lifting_line(tables, e, 0.0, 0.0))
+        if one_minus_k > 0.0:
+            out[e] = alpha0 + (out[e] - alpha0) / (1.0 - one_minus_k)
+    return out
 
 
 def _to_jax(aircraft: Aircraft) -> Aircraft:
@@ -332,8 +419,10 @@ def bourg(variant: str = "default") -> Aircraft:
     Args:
       variant: "default" uses a fin table continuous through zero sideslip
         (C_L(0) = 0) and the flat-plate post-stall model; "seed" reproduces the
-        seed's tables exactly (fin C_L jumping from -0.16 to +0.16 at zero,
-        C_L = 0 / C_D = 0.5 outside the tables' range).
+        seed's model exactly: its tables (fin C_L jumping from -0.16 to +0.16
+        at zero, C_L = 0 / C_D = 0.5 outside the tables' range), section
+        coefficients, the constant-thrust engine and its angle of attack
+        asin(d . n) (``angle_of_attack = "seed"``).
     """
     files = {"default": "bourg.toml", "seed": "bourg_seed.toml"}
     if variant not in files:

@@ -77,8 +77,16 @@ def aircraft_to_toml(aircraft: Aircraft, *, name: str | None = None, description
     out = [f"name = {_str(name or ac.name)}"]
     if description:
         out.append(f"description = {_str(description)}")
-    out += ["", "[units]", 'length = "m"', 'mass = "kg"', 'force = "N"', 'angle = "deg"', "",
-            "[propulsion]", f"max_thrust = {_num(ac.max_thrust)}", f"thrust_lapse = {_num(ac.thrust_lapse)}", ""]
+    out += ["", "[units]", 'length = "m"', 'mass = "kg"', 'force = "N"', 'angle = "deg"', 'power = "W"', ""]
+    if ac.angle_of_attack != "flow_plane":
+        out += ["[aerodynamics]", f"angle_of_attack = {_str(ac.angle_of_attack)}", ""]
+    out += ["[propulsion]", f"max_thrust = {_num(ac.max_thrust)}", f"thrust_lapse = {_num(ac.thrust_lapse)}"]
+    if float(ac.power) > 0.0:
+        out += [f"power = {_num(ac.power)}", f"static_thrust = {_num(ac.static_thrust)}",
+                f"propeller_efficiency = {_num(ac.propeller_efficiency)}",
+                f"throttle_exponent = {_num(ac.throttle_exponent)}",
+                f"propeller_exponent = {_num(ac.propeller_exponent)}"]
+    out.append("")
     tables: dict = {}
     element_table = []
     for e in range(E):
@@ -139,6 +147,9 @@ def aircraft_to_toml(aircraft: Aircraft, *, name: str | None = None, description
             out.append(f"table = {_str(val)}")
         if float(ac.stall_check[e]) > 0.5:
             out.append("stall_warning = true")
+        if float(ac.tables.aspect_ratio[e]) > 0.0:
+            out.append(f"aspect_ratio = {_num(ac.tables.aspect_ratio[e])}")
+            out.append(f"span_efficiency = {_num(ac.tables.span_efficiency[e])}")
         for key, mix, scale in (("deflection", ac.deflection_mix, 1.0), ("rotation", ac.incidence_mix, _DEG)):
             row = np.asarray(mix[e], np.float64)
             items = [f"{CONTROL_AXES[j]} = {_num(row[j] * scale)}" for j in range(len(CONTROL_AXES)) if row[j] != 0]

@@ -258,7 +258,9 @@ class LaneModel:
         ac = self.aircraft
         ms, isc = p["mass_scale"], p["inertia_scale"]
         changes = {"mass": ac.mass * ms, "inertia": ac.inertia * (ms * isc),
-                   "inertia_inv": ac.inertia_inv / (ms * isc), "max_thrust": ac.max_thrust * p["thrust_scale"]}
+                   "inertia_inv": ac.inertia_inv / (ms * isc), "max_thrust": ac.max_thrust * p["thrust_scale"],
+                   # a propeller's thrust scales with power and static thrust together
+                   "power": ac.power * p["thrust_scale"], "static_thrust": ac.static_thrust * p["thrust_scale"]}
         dcg = jnp.stack([p["cg_shift_x"], p["cg_shift_y"], p["cg_shift_z"]])
         changes["r"] = ac.r - dcg[None, :]
         changes["cg"] = ac.cg + dcg
