@@ -137,7 +137,8 @@ def test_stall_flag(bourg64):
     assert bool(jf.loads(bourg64, pitch_up, jf.Controls()).stall)  # 20 + 3.5 deg > 16 deg critical
 
 
-def test_thrust_lapse_with_density(bourg64):
+def test_thrust_lapse_with_density(x64):
+    bourg64 = jf.bourg("seed")  # the constant-thrust engine (the default's propeller: test_finite_wing_propeller.py)
     state = _level_state(speed=0.0)
     sea = jf.loads(bourg64, state.replace(position=jnp.array([0.0, 0.0, 0.0])), jf.Controls(throttle=1.0))
     high = jf.loads(bourg64, state.replace(position=jnp.array([0.0, 0.0, 5000.0])), jf.Controls(throttle=1.0))

@@ -17,7 +17,10 @@ from jaxflight.control.autopilot import (
     flight_angles,
 )
 
-G = AutopilotGains()
+# trim feed-forward of the default plane at the targets, from the solver (not typed)
+_TRIM = jf.trim(jf.bourg(), 55.0, 1000.0)
+G = AutopilotGains(trim_throttle=float(_TRIM.controls.throttle), trim_elevator=float(_TRIM.controls.elevator),
+                   trim_pitch=float(_TRIM.pitch))
 T = AutopilotTargets(altitude=1000.0, airspeed=55.0, heading=0.0)
 LEVEL = {"altitude": 1000.0, "vertical_speed": 0.0, "airspeed": 55.0, "roll": 0.0, "pitch": G.trim_pitch,
          "heading": 0.0, "p": 0.0, "q": 0.0, "r": 0.0, "dt": 0.01}

@@ -331,3 +331,27 @@ def test_mean_force_in_a_vertical_gust_is_the_quasi_steady_lifting_line_value(x6
     expected = 0.5 * rho * v * v * 2.0 * phi2 * (a * (1.0 - a * k_ind) - cd0 / 2.0)
     assert expected > 0.0
     assert float(np.mean(np.asarray(fx)) - fx0) == pytest.approx(expected, rel=2e-3)
+
+
+def test_finite_wings_cut_the_energy_a_vertical_gust_adds(x64):
+    """Trimmed at 55 m/s, 1000 m, fixed controls, 20 s of a vertical 3 m/s, 1 Hz wind (RK4, dt = 0.01 s).
+
+    With section coefficients the default plane gains energy from vertical gusts (the Katzmayr
+    effect; README: 195 J/kg in 20 s for the old default). Quasi-steady lifting-line theory keeps a
+    net gain (test above) but divides it by about (1 + a0 / (pi e AR))^2: measured here, the default
+    plane gains less than the same plane with its aspect ratios removed, and calm air adds nothing.
+    """
+    finite = jf.bourg()
+    sections = finite.replace(tables=finite.tables.replace(aspect_ratio=0.0 * finite.tables.aspect_ratio))
+    g = 9.80665
+
+    def gained(ac, amplitude):
+        r = jf.trim(ac, 55.0, 1000.0)
+        wind = lambda t, s: jnp.stack([0.0 * t, 0.0 * t, amplitude * jnp.sin(2 * jnp.pi * t)])  # noqa: E731
+        final, _ = jf.rollout(ac, r.state, r.controls, 0.01, 2000, integrator="rk4", wind=wind, record_every=2000)
+        energy = lambda s: 0.5 * jnp.sum(s.velocity**2) + g * s.position[2]  # noqa: E731
+        return float(energy(final) - energy(r.state))
+
+    calm, gust_finite, gust_sections = gained(finite, 0.0), gained(finite, 3.0), gained(sections, 3.0)
+    assert abs(calm) < 0.05
+    assert 0.0 < gust_finite < 0.8 * gust_sections

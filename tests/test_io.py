@@ -24,7 +24,12 @@ def test_bourg_loads_in_si_and_matches_file_numbers():
     a = jf.bourg()
     assert a.num_elements == 8 and a.element_names[6] == "fin"
     assert float(a.area[0]) == pytest.approx(31.2 * 0.3048**2)
-    assert float(a.max_thrust) == pytest.approx(3000 * 4.4482216152605)
+    # the default's engine: a 180 hp propeller with 520 lbf static thrust (the seed's variant: 3000 lbf constant)
+    assert float(a.max_thrust) == 0.0
+    assert float(a.power) == pytest.approx(180 * 745.69987158227022)
+    assert float(a.static_thrust) == pytest.approx(520 * 4.4482216152605)
+    np.testing.assert_allclose(np.asarray(a.tables.aspect_ratio), [5.77] * 4 + [4.63] * 2 + [2.0, 0.0], rtol=1e-6)
+    assert float(jf.bourg("seed").max_thrust) == pytest.approx(3000 * 4.4482216152605)
 
 
 def test_user_aircraft_with_any_number_of_elements(tmp_path):
@@ -77,7 +82,8 @@ BAD = [
     ("cd       = [0.01,", "cd       = [nan,", "tables.cambered.cd[0]", "must be finite"),
     ("incidence = -3.5\n", "incidence = nan\n", "elements[0].incidence", "must be finite"),
     ('length = "ft"', 'length = "furlong"', "units.length", "unknown unit"),
-    ('table = "cambered"\nstall_warning = true\ndeflection = { aileron = 1.0 }',
+    ('table = "cambered"\naspect_ratio = 5.77\nspan_efficiency = 0.85\nstall_warning = true\n'
+     'deflection = { aileron = 1.0 }',
      'table = "wing"\nstall_warning = true\ndeflection = { aileron = 1.0 }', "elements[0].table", "no table named"),
     ("deflection = { aileron = 1.0 }", "deflection = { spoiler = 1.0 }", "elements[0].deflection.spoiler",
      "unknown control"),

@@ -24,6 +24,11 @@ FIN_CD = [0.0032, 0.0072, 0.0104, 0.0184, 0.04, 0.096, 0.168]
 DEFLECTION = {"neutral": 0.0, "down": 1.0, "up": -1.0}
 
 
+def sections(aircraft):
+    """The aircraft with section coefficients (no finite-wing correction): the tables as written."""
+    return aircraft.replace(tables=aircraft.tables.replace(aspect_ratio=0.0 * aircraft.tables.aspect_ratio))
+
+
 def coeffs(aircraft, e, alpha_deg, deflection=0.0):
     a = jnp.asarray(alpha_deg, dtype=jnp.float64)
     rad = a * math.pi / 180
@@ -40,7 +45,7 @@ def test_wing_table_reproduces_seed_at_every_breakpoint(x64, state):
 
 
 def test_fin_table_seed_and_default(x64):
-    seed, default = jf.bourg("seed"), jf.bourg()
+    seed, default = jf.bourg("seed"), sections(jf.bourg())
     for sign in (1.0, -1.0):
         cl, cd = jax.vmap(lambda a: coeffs(seed, 6, a))(sign * jnp.array(FIN_ALPHA[1:], float))
         np.testing.assert_allclose(np.asarray(cl), sign * np.array(FIN_CL[1:]), atol=1e-12)
@@ -54,7 +59,7 @@ def test_fin_table_seed_and_default(x64):
 
 
 def test_linear_interpolation_between_breakpoints(x64):
-    a = jf.bourg()
+    a = sections(jf.bourg())
     for lo, hi in zip(range(8), range(1, 9)):
         mid = 0.5 * (ALPHA[lo] + ALPHA[hi])
         cl, cd = coeffs(a, 0, mid)
@@ -63,7 +68,7 @@ def test_linear_interpolation_between_breakpoints(x64):
 
 
 def test_deflection_is_a_linear_blend(x64):
-    a = jf.bourg()
+    a = sections(jf.bourg())
     for d in (0.25, 0.5, -0.3, -0.8):
         target = "down" if d > 0 else "up"
         i = ALPHA.index(8)

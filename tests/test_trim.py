@@ -65,9 +65,12 @@ def test_trimmed_states_hold_for_60_s_with_rk4(aircraft):
     too. One atmosphere also keeps this test to one RK4 compilation.
     """
     atm = jf.ConstantAtmosphere(float(jf.ISA().density(1000.0)))
-    level = T.trim(aircraft, jnp.array([40.0, 60.0, 90.0]), 1000.0, atmosphere=atm)
-    turns = T.trim(aircraft, 60.0, 1000.0, bank_angle=jnp.radians(jnp.array([-45.0, 30.0, 60.0])), atmosphere=atm)
-    climbs = T.trim(aircraft, 60.0, 1000.0, jnp.radians(jnp.array([-0.5, 5.0, 15.0])), atmosphere=atm)
+    # inside the default plane's envelope at 1000 m (180 hp: top speed about 77 m/s, best climb about 3.5 deg)
+    level = T.trim(aircraft, jnp.array([40.0, 60.0, 72.0]), 1000.0, atmosphere=atm)
+    # (at 60 m/s coordinated turns near 45 deg of bank are nearly singular for this plane: its rudder turns the
+    # whole fin, so only the fuselage's drag tells sideslip from rudder; the solver stalls at 8e-4 there)
+    turns = T.trim(aircraft, 60.0, 1000.0, bank_angle=jnp.radians(jnp.array([-40.0, 30.0, 40.0])), atmosphere=atm)
+    climbs = T.trim(aircraft, 60.0, 1000.0, jnp.radians(jnp.array([-0.5, 2.0, 3.0])), atmosphere=atm)
     res = jax.tree_util.tree_map(lambda *x: jnp.concatenate(x), level, turns, climbs)
     assert np.all(np.asarray(res.status) == T.TRIM_CONVERGED), res.describe()
 
@@ -96,8 +99,8 @@ def test_trimmed_states_hold_for_60_s_with_rk4(aircraft):
 
 def test_trim_points_are_steady_under_core_loads(aircraft):
     """``jaxflight.loads`` (the core, not the trim residual) at the trimmed states: steady-turn balance."""
-    res = T.trim(aircraft, jnp.array([45.0, 60.0, 60.0, 70.0]), jnp.array([0.0, 1000.0, 1000.0, 3000.0]),
-                 jnp.radians(jnp.array([0.0, 0.0, 0.0, 8.0])), bank_angle=jnp.radians(jnp.array([0.0, 0.0, 40.0, 0.0])))
+    res = T.trim(aircraft, jnp.array([45.0, 60.0, 60.0, 60.0]), jnp.array([0.0, 1000.0, 1000.0, 3000.0]),
+                 jnp.radians(jnp.array([0.0, 0.0, 0.0, 1.5])), bank_angle=jnp.radians(jnp.array([0.0, 0.0, 40.0, 0.0])))
     assert np.all(np.asarray(res.converged))
     inertia = np.asarray(aircraft.inertia)
     for i in range(4):
@@ -146,7 +149,7 @@ def test_element_loads_equal_core_body_loads(aircraft):
 
 CASES = [  # airspeed, altitude, gamma [deg], bank [deg] or turn rate [deg/s], mode
     (45.0, 0.0, 0.0, 0.0, "bank"),
-    (70.0, 2000.0, 6.0, 0.0, "bank"),
+    (60.0, 2000.0, 2.0, 0.0, "bank"),
     (60.0, 1000.0, 0.0, 30.0, "bank"),
     (55.0, 500.0, 0.0, -12.0, "turn_rate"),
 ]
@@ -194,9 +197,9 @@ def test_infeasible_points_report_the_reason(aircraft):
     assert limits[0] & T.LIMIT_STALL
     # 34 m/s at 3000 m needs more than full up elevator while the wing is not yet at its critical angle
     assert limits[1] & T.LIMIT_ELEVATOR_UP and not limits[1] & T.LIMIT_STALL
-    assert np.degrees(float(res.alpha[1])) < 12.5
+    assert float(res.alpha[1]) < float(T.alpha_limits(aircraft)[1]) - math.radians(2.0)
     # a 58 deg climb at 5000 m needs more than full throttle (T_max = 0.6 x 13.3 kN < W sin 58 = 8.2 kN);
-    # a 10 deg descent needs less than idle (the clean airframe glides at about 1 deg)
+    # a 10 deg descent needs less than idle (the airframe glides at about 5 deg)
     assert limits[2] & T.LIMIT_THROTTLE_FULL
     assert limits[3] & T.LIMIT_THROTTLE_IDLE
     assert "throttle_idle" in res.describe()[3] and "stall" in res.describe()[0]
@@ -254,19 +257,19 @@ def test_batched_api_broadcasts(aircraft):
 # --- 5. implicit-function gradients against central differences -------------------------------
 
 def test_implicit_gradients_match_central_differences(aircraft):
-    """d(throttle, elevator, alpha, aileron) / d(max thrust, fuselage mass, wing incidence, airspeed).
+    """d(throttle, elevator, alpha, aileron) / d(static thrust, fuselage mass, wing incidence, airspeed).
 
     Level flight at 60 m/s and a 30 deg banked turn, reverse mode (``jax.jacrev``
     through the custom_jvp). Central differences with a relative step of 1e-4
     of trims converged to 1e-13 (truncation ~1e-8, solver noise ~1e-9 relative).
     """
     def solve(p, tol=None):
-        ac = aircraft.replace(max_thrust=p[0], element_mass=aircraft.element_mass.at[7].set(p[1]),
+        ac = aircraft.replace(static_thrust=p[0], element_mass=aircraft.element_mass.at[7].set(p[1]),
                               incidence=aircraft.incidence.at[:4].set(p[2])).with_mass_properties()
         r = T.trim(ac, p[3], 1000.0, bank_angle=jnp.radians(jnp.array([0.0, 30.0])), tol=tol)
         return jnp.concatenate([r.controls.throttle, r.controls.elevator, r.alpha, r.controls.aileron])
 
-    p0 = jnp.array([float(aircraft.max_thrust), float(aircraft.element_mass[7]), float(aircraft.incidence[0]), 60.0])
+    p0 = jnp.array([float(aircraft.static_thrust), float(aircraft.element_mass[7]), float(aircraft.incidence[0]), 60.0])
     # jitted as one program with the solver's compiler options (half the compile time of an unjitted
     # jacrev, whose inner jits cannot take options); the same derivative rule either way
     jac = np.asarray(jax.jit(jax.jacrev(solve), compiler_options=compiler_options())(p0))
@@ -323,9 +326,9 @@ def test_linearization_matches_finite_differences_of_core_model(aircraft):
 
 
 def test_modes_are_the_classic_five(aircraft):
-    res = T.trim(aircraft, jnp.array([40.0, 60.0, 80.0]), 1000.0)
+    res = T.trim(aircraft, jnp.array([40.0, 60.0, 75.0]), 1000.0)
     models = lin.linearize(aircraft, res)
-    for i, v in enumerate((40.0, 60.0, 80.0)):
+    for i, v in enumerate((40.0, 60.0, 75.0)):
         found = lin.modes(models.point(i))
         names = [md.name for md in found]
         assert sorted(names) == sorted(lin.MODE_NAMES), names

@@ -37,7 +37,10 @@ The defaults are for the seed's aircraft (``jaxflight.bourg()``) around
 the rigid-body rates and confirmed by simulation, is pitch -1.17 deg,
 elevator 0.289, throttle 0.0140 (the plane has 13 kN of thrust for 170 N of
 drag). The gains were chosen by simulation (tests/test_autopilot.py checks
-the altitude band over 10 minutes of calm-air flight).
+the altitude band over 10 minutes of calm-air flight); the airspeed gains
+were raised from 0.02 and 0.002 for the default plane's propeller (about
+1.6 kN of thrust per unit throttle at 55 m/s, 1000 m; the old 13 kN engine
+made 0.02 a stiff loop). Trims for the default plane come from ``jf.trim``.
 """
 
 from __future__ import annotations
@@ -88,8 +91,8 @@ class AutopilotGains:
     max_pitch: jax.Array = 10.0 * _DEG
     k_pitch: jax.Array = 3.0
     k_pitch_rate: jax.Array = 1.5
-    k_airspeed: jax.Array = 0.02
-    ki_airspeed: jax.Array = 0.002
+    k_airspeed: jax.Array = 0.05
+    ki_airspeed: jax.Array = 0.005
     k_roll: jax.Array = 1.0
     k_roll_rate: jax.Array = 0.3
     k_heading: jax.Array = 0.0
