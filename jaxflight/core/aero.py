@@ -7,13 +7,19 @@ Per element e, in the body frame:
   3. angle of attack  alpha_e = atan2(-v_e . n_e, v_e . c_e), the angle of the
      flow in the element's (chord, normal) plane, in (-180, 180] deg. With no
      spanwise flow this is the seed's asin(d . n) (d = -v/|v|, the drag
-     direction); unlike it, it tells forward from reverse flow;
-  4. C_L, C_D from the element's table at alpha_e and its flap deflection;
+     direction); unlike it, it tells forward from reverse flow. The seed's
+     own angle, asin(d . n) in [-90, 90] deg, is ``Aircraft.angle_of_attack
+     = "seed"`` (``jf.bourg("seed")``); it differs as soon as the flow has a
+     spanwise component (sideslip on a wing, angle of attack on the fin);
+  4. C_L, C_D from the element's table at alpha_e and its flap deflection
+     (finite-wing coefficients for elements with an aspect ratio:
+     ``jaxflight.core.tables``);
   5. drag along d, lift along the component of n_e normal to d (the seed's
      (d x n) x d), both scaled by q S = 0.5 rho |v_e|^2 S;
   6. moment r_e x F_e about the CG.
-Thrust acts along body +x through the CG. Gravity is added in the world frame
-by ``jaxflight.core.stepping.loads``.
+Thrust (``thrust_force``: the seed's constant-thrust engine and/or a
+propeller, ``propeller_thrust``) acts along body +x through the CG. Gravity
+is added in the world frame by ``jaxflight.core.stepping.loads``.
 
 Values and gradients are finite at zero airspeed, with the flow along an
 element's normal, and in reverse or inverted flight (double-where guards).
@@ -23,7 +29,7 @@ from __future__ import annotations
 
 import functools
 import math
-from typing import Any, NamedTuple
+from typing import Any
 
 import jax
 import jax.numpy as jnp
@@ -31,6 +37,7 @@ from jax.custom_derivatives import SymbolicZero
 
 from jaxflight.core import vecmath as m
 from jaxflight.core.aircraft import Aircraft
+from jaxflight.core.pytree import pytree_dataclass, static_field
 from jaxflight.core.dispersion import Dispersion
 from jaxflight.environment.atmosphere import SEA_LEVEL_DENSITY
 from jaxflight.core.state import Controls
@@ -53,15 +60,61 @@ def clipped_controls(controls: Controls) -> Controls:
     )
 
 
-def thrust_force(aircraft: Aircraft, throttle, density):
-    """Thrust [N] along body +x: throttle * max_thrust * (rho / rho_SL)^thrust_lapse."""
-    sigma = density / SEA_LEVEL_DENSITY
-    positive = sigma > 0.0
-    lapse = jnp.where(positive, jnp.exp(aircraft.thrust_lapse * jnp.log(jnp.where(positive, sigma, 1.0))), 0.0)
-    return jnp.clip(throttle, 0.0, 1.0) * aircraft.max_thrust * lapse
+def _power(x, exponent):
+    """x^exponent for x >= 0 (0 at x = 0), with finite values and gradients everywhere."""
+    positive = x > 0.0
+    return jnp.where(positive, jnp.exp(exponent * jnp.log(jnp.where(positive, x, 1.0))), 0.0)
 
 
-class ElementParams(NamedTuple):
+def thrust_force(aircraft: Aircraft, throttle, density, airspeed):
+    """Thrust [N] along body +x of both engine models, summed.
+
+        T = (rho / rho_SL)^k [delta T_max + P(delta, V)]
+
+    with delta the throttle clipped to [0, 1], k = ``thrust_lapse``, T_max =
+    ``max_thrust`` (the seed's constant-thrust engine) and P the propeller
+    (``propeller_thrust``; zero without one).
+
+    Args:
+      aircraft: one aircraft; throttle: () [0, 1]; density: () [kg/m^3];
+      airspeed: () axial airspeed, the body-x component of the air velocity
+        [m/s] (negative values count as 0); the constant-thrust engine ignores it.
+    Returns:
+      () thrust [N].
+    """
+    lapse = _power(density / SEA_LEVEL_DENSITY, aircraft.thrust_lapse)
+    delta = jnp.clip(throttle, 0.0, 1.0)
+    return lapse * (delta * aircraft.max_thrust + propeller_thrust(aircraft, delta, airspeed))
+
+
+def propeller_thrust(aircraft: Aircraft, throttle, airspeed):
+    """Propeller thrust at sea-level density [N]: a smooth minimum of the static limit and eta P / V.
+
+        T = delta^gamma T_s (1 + (V / V0)^n)^(-1/n),   V0 = eta P / T_s
+
+    T_s = ``static_thrust``, P = ``power``, eta = ``propeller_efficiency``,
+    gamma = ``throttle_exponent``, n = ``propeller_exponent``, V = max(airspeed, 0).
+    At V = 0 it is T_s; for V >> V0 it tends to eta P / V (the power-limited
+    thrust of a propeller of efficiency eta); it never exceeds
+    min(T_s, eta P / V), and is 2^(-1/n) of it at the corner V = V0 (n -> inf:
+    the sharp minimum, e.g. McCormick, Aerodynamics, Aeronautics and Flight
+    Mechanics, 2nd ed., ch. 6: thrust available of a propeller). Smooth in V
+    (finite derivative 0 at V = 0 for n > 1) and in throttle (gamma >= 1).
+    Zero when P or T_s is 0.
+
+    Args:
+      throttle: () [0, 1] (clipped by the caller); airspeed: () axial [m/s].
+    """
+    t_s, eta_p = aircraft.static_thrust, aircraft.propeller_efficiency * aircraft.power
+    on = (t_s > 0.0) & (eta_p > 0.0)
+    ratio = jnp.maximum(airspeed, 0.0) * t_s / jnp.where(on, eta_p, 1.0)  # V / V0
+    n = aircraft.propeller_exponent
+    shape = jnp.exp(-jnp.log1p(_power(ratio, n)) / n)
+    return jnp.where(on, _power(throttle, aircraft.throttle_exponent) * t_s * shape, 0.0)
+
+
+@pytree_dataclass
+class ElementParams:
     """What the element loads read of each element; leaves (E, ...) for all elements, (...) for one.
 
     Built by ``element_params`` from an ``Aircraft`` and a lane's
@@ -87,6 +140,8 @@ class ElementParams(NamedTuple):
         or None.
       cg_offset: the lane's CG displacement (3-tuple or (3,), body frame [m])
         or None; the same for every element (not indexed).
+      seed_angle (static): the seed's angle of attack asin(d . n) instead of
+        the flow-plane angle (``Aircraft.angle_of_attack == "seed"``).
     """
 
     r: jax.Array
@@ -104,10 +159,14 @@ class ElementParams(NamedTuple):
     cd_offset: Any = None
     incidence_offset: Any = None
     cg_offset: Any = None
+    seed_angle: bool = static_field(default=False)
 
 
 #: ``ElementParams`` fields holding a lane's per-element dispersion.
 _DISPERSION_FIELDS = ("cl_scale", "cl_offset", "cd_scale", "cd_offset", "incidence_offset")
+#: ``ElementParams`` fields of the nominal aircraft, (E, ...) each.
+_NOMINAL_FIELDS = ("r", "normal0", "chord0", "incidence_mix", "deflection_mix", "area", "table", "stall_alpha",
+                   "stall_check")
 
 
 def element_params(aircraft: Aircraft, dispersion: Dispersion | None = None) -> ElementParams:
@@ -116,7 +175,8 @@ def element_params(aircraft: Aircraft, dispersion: Dispersion | None = None) -> 
     disp = {} if dispersion is None else {f: getattr(dispersion, f) for f in (*_DISPERSION_FIELDS, "cg_offset")}
     return ElementParams(r=aircraft.r, normal0=normal0, chord0=chord0, incidence_mix=aircraft.incidence_mix,
                          deflection_mix=aircraft.deflection_mix, area=aircraft.area, table=aircraft.tables,
-                         stall_alpha=aircraft.stall_alpha, stall_check=aircraft.stall_check, **disp)
+                         stall_alpha=aircraft.stall_alpha, stall_check=aircraft.stall_check,
+                         seed_angle=aircraft.angle_of_attack == "seed", **disp)
 
 
 def element_view(params: ElementParams, e: int) -> ElementParams:
@@ -125,9 +185,8 @@ def element_view(params: ElementParams, e: int) -> ElementParams:
     A dispersion field of a tuple takes entry e (None or a neutral Python
     float: not dispersed, costs nothing); of an array, ``[..., e]`` (its last axis).
     """
-    nominal = {f: jax.tree_util.tree_map(lambda x: x[e], getattr(params, f)) for f in ElementParams._fields
-               if f not in _DISPERSION_FIELDS and f != "cg_offset"}
-    return params._replace(**nominal, **{f: _element_entry(getattr(params, f), f, e) for f in _DISPERSION_FIELDS})
+    nominal = {f: jax.tree_util.tree_map(lambda x: x[e], getattr(params, f)) for f in _NOMINAL_FIELDS}
+    return params.replace(**nominal, **{f: _element_entry(getattr(params, f), f, e) for f in _DISPERSION_FIELDS})
 
 
 def _element_entry(value, name: str, e: int):
@@ -147,15 +206,15 @@ def vectorisable(params: ElementParams) -> ElementParams:
         neutral = 1.0 if name.endswith("_scale") else 0.0
         return jnp.stack(jnp.broadcast_arrays(*(neutral if x is None else x for x in value)), axis=-1)
 
-    return params._replace(**{f: stack(f, getattr(params, f)) for f in _DISPERSION_FIELDS})
+    return params.replace(**{f: stack(f, getattr(params, f)) for f in _DISPERSION_FIELDS})
 
 
 def _element_axes_in(params: ElementParams) -> ElementParams:
     """``vmap`` axes over the elements for ``vectorisable(params)``: 0 (the dispersion: last), cg_offset unmapped."""
-    axes = {f: jax.tree_util.tree_map(lambda _: 0, getattr(params, f)) for f in ElementParams._fields}
+    axes = {f: jax.tree_util.tree_map(lambda _: 0, getattr(params, f)) for f in _NOMINAL_FIELDS}
     axes.update({f: jax.tree_util.tree_map(lambda x: jnp.ndim(x) - 1, getattr(params, f)) for f in _DISPERSION_FIELDS})
     axes["cg_offset"] = jax.tree_util.tree_map(lambda _: None, params.cg_offset)
-    return ElementParams(**axes)
+    return params.replace(**axes)
 
 
 def element_arms(params: ElementParams):
@@ -202,17 +261,26 @@ def element_aero(el: ElementParams, v: m.Vec, turn, deflection, density):
     c = m.add(m.scale(cos_t, c0), m.scale(-sin_t, n0))
 
     un, uc, v2 = m.dot(v, n), m.dot(v, c), m.dot(v, v)
+    flow_n, flow_c = un, uc  # the flow's components whose angle is the angle of attack
+    if el.seed_angle:
+        # the seed's asin(d . n), d = -v/|v|: the angle of (sqrt(V^2 - (v.n)^2), -v.n) / V
+        has_v = v2 > _TINY_SPEED2
+        inv_speed = jnp.where(has_v, m.rsqrt(jnp.where(has_v, v2, 1.0)), 0.0)
+        span2 = m.maximum(v2 - un * un, 0.0)
+        has_span = span2 > 0.0
+        along = jnp.where(has_span, span2 * m.rsqrt(jnp.where(has_span, span2, 1.0)), 0.0)
+        flow_n, flow_c = un * inv_speed, jnp.where(has_v, along * inv_speed, 1.0)
     # Direction of the flow in the element's (chord, normal) plane. Below the loads' threshold
     # the components are scaled up first (2^40), so that the reported angle stays the true
     # atan2 down to ~1e-30 m/s at the price of a select, not of a second square root.
-    has_plane = un * un + uc * uc > _TINY_SPEED2
+    has_plane = flow_n * flow_n + flow_c * flow_c > _TINY_SPEED2
     scale = jnp.where(has_plane, 1.0, 2.0**40)
-    un_s, uc_s = un * scale, uc * scale
+    un_s, uc_s = flow_n * scale, flow_c * scale
     plane2 = un_s * un_s + uc_s * uc_s
     nonzero = plane2 > 0.0
     inv_plane = jnp.where(nonzero, m.rsqrt(jnp.where(nonzero, plane2, 1.0)), 0.0)
     sin_dir, cos_dir = -un_s * inv_plane, jnp.where(nonzero, uc_s * inv_plane, 1.0)
-    alpha = m.unit_angle(sin_dir, cos_dir, -un, uc) * _RAD2DEG
+    alpha = m.unit_angle(sin_dir, cos_dir, -flow_n, flow_c) * _RAD2DEG
     sin_a, cos_a = jnp.where(has_plane, sin_dir, 0.0), jnp.where(has_plane, cos_dir, 1.0)
 
     cl, cd = coefficients(alpha, sin_a, cos_a, deflection, el.table, cl_scale=el.cl_scale,
@@ -278,7 +346,7 @@ def body_loads(aircraft: Aircraft, v_air: m.Vec, omega: m.Vec, controls: Control
     """
     u = clipped_controls(controls)
     surfaces = (u.aileron, u.elevator, u.rudder, u.flap)
-    thrust = thrust_force(aircraft, u.throttle, density)
+    thrust = thrust_force(aircraft, u.throttle, density, v_air[0])
     if dispersion is not None and dispersion.thrust_scale is not None:
         thrust = thrust * dispersion.thrust_scale
     force, moment, alphas, stall = summed_element_loads(element_params(aircraft, dispersion), v_air, omega, surfaces,
@@ -438,14 +506,14 @@ def _vectorisable_tangent(params: ElementParams, t_params: ElementParams) -> Ele
     def stack(name, value, t):
         if not isinstance(value, tuple):
             return t
-        like = vectorisable(params)._asdict()[name]
+        like = getattr(vectorisable(params), name)
         entries = [None if x is None or ti is None or _is_zero(ti) else ti for x, ti in zip(value, t)]
         if all(x is None for x in entries):
             return SymbolicZero(jax.core.ShapedArray(jnp.shape(like), jnp.result_type(like)))
         zero = jnp.zeros(jnp.shape(like)[:-1], jnp.result_type(like))
         return jnp.stack(jnp.broadcast_arrays(*(zero if x is None else x for x in entries)), axis=-1)
 
-    return t_params._replace(**{f: stack(f, getattr(params, f), getattr(t_params, f)) for f in _DISPERSION_FIELDS})
+    return t_params.replace(**{f: stack(f, getattr(params, f), getattr(t_params, f)) for f in _DISPERSION_FIELDS})
 
 
 def _local_jacobian(el: ElementParams, condition, active):
