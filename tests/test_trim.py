@@ -127,22 +127,21 @@ def _rotation(q):
                      [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)]])
 
 
-def test_element_loads_equal_core_body_loads(aircraft):
-    """The element-vectorised loads used by trim equal the core's (``jaxflight.loads``) at random states."""
-    rng = np.random.default_rng(3)
-    mine = jax.jit(lambda v, w, u: T.body_loads_by_element(aircraft, tuple(v), tuple(w), u, jf.ISA().density(500.0)))
-    for _ in range(6):
-        v = jnp.asarray(rng.normal([50.0, 0.0, 0.0], [20.0, 8.0, 8.0]))
-        w = jnp.asarray(rng.normal(0.0, 0.5, 3))
-        u = jf.Controls(*(jnp.asarray(c) for c in rng.uniform([0, -1, -1, -1, -1], [1, 1, 1, 1, 1])))
-        # identity attitude: body and world axes coincide, so the air velocity is v in both
-        state = jf.State(jnp.array([0.0, 0.0, 500.0]), v, jnp.array([1.0, 0.0, 0.0, 0.0]), w)
-        ref = core_loads(aircraft, state, u)
-        force, moment, stall, alpha = mine(v, w, u)
-        np.testing.assert_allclose(np.asarray(force), np.asarray(ref.force_body), rtol=1e-12, atol=1e-9)
-        np.testing.assert_allclose(np.asarray(moment), np.asarray(ref.moment), rtol=1e-12, atol=1e-9)
-        assert bool(stall) == bool(ref.stall)
-        np.testing.assert_allclose(np.asarray(alpha), np.asarray(ref.alpha_deg), atol=1e-12)
+def test_residual_jacobian_is_the_core_derivative(aircraft):
+    """The solver's exact Jacobian (jacfwd through the core's element-loads rule) against central
+    differences of the residual, at a trimmed point and off it."""
+    res = jf.trim(aircraft, 55.0, 1000.0, bank_angle=math.radians(20.0), method="newton")
+    x0 = np.array([float(res.alpha), float(res.beta), float(res.controls.throttle), float(res.controls.elevator),
+                   float(res.controls.aileron), float(res.controls.rudder), float(res.turn_rate)])
+    f = jax.jit(lambda x: jf.trim_residual(aircraft, x, airspeed=55.0, altitude=1000.0,
+                                           bank_angle=math.radians(20.0)))
+    for x in (x0, x0 + np.array([0.02, -0.01, 0.05, 0.03, -0.02, 0.04, 0.01])):
+        jac = np.asarray(jax.jacfwd(f)(jnp.asarray(x)))
+        h = 1e-6
+        central = np.stack([(np.asarray(f(jnp.asarray(x + h * e))) - np.asarray(f(jnp.asarray(x - h * e)))) / (2 * h)
+                            for e in np.eye(7)], axis=1)
+        np.testing.assert_allclose(jac, central, rtol=1e-5, atol=1e-6)
+        np.testing.assert_allclose(jax.jacrev(f)(jnp.asarray(x)), jac, rtol=1e-10, atol=1e-10)
 
 
 # --- 3. agreement with scipy.optimize.root ------------------------------------------------------

@@ -41,10 +41,9 @@ every iteration (6-9 iterations from the generic start); ``method="broyden"``
 with Broyden's rank-one secant updates, rebuilding it after repeated
 rejected steps (about 20 residual evaluations, each about a fifth of the cost
 of a Jacobian: 2.5x the throughput; see benchmarks/trim_throughput.py). The
-residual evaluates the core's element loads (``jaxflight.core.aero.body_loads``)
-one element at a time under ``vmap`` (``body_loads_by_element``): the same
-numbers, with a graph XLA:CPU compiles in seconds under forward-mode
-differentiation. The bounded unknowns are smooth reparametrisations of free
+residual evaluates the core's rigid-body derivative
+(``jaxflight.core.dynamics.derivative``), whose element loads carry an
+element-vectorised derivative rule: the Jacobians compile in seconds. The bounded unknowns are smooth reparametrisations of free
 variables z (so they can never leave their range):
 
     alpha    = alpha_mid + alpha_half tanh(z0)   in (alpha_lo, alpha_hi), the wing's
@@ -85,10 +84,11 @@ from jaxflight.core import status
 from jaxflight.core import vecmath as m
 from jaxflight.core.compilation import batch_bucket, lazy_jit
 from jaxflight.core.pytree import pytree_dataclass
+from jaxflight.core.stepping import CALM
 from jaxflight.core.aero import thrust_force
 from jaxflight.core.aircraft import Aircraft
 from jaxflight.environment.atmosphere import ISA, STANDARD_GRAVITY
-from jaxflight.core.dynamics import Flat, rigid_body_rates
+from jaxflight.core.dynamics import Flat, derivative
 from jaxflight.core.state import Controls, State, quaternion_from_euler
 
 # --- status codes (one per lane) -------------------------------------------------------------
@@ -298,53 +298,17 @@ def _unpack(cond: TrimConditions, x, mode: str):
     return x[0], x[1], x[2], x[3], x[4], x[5], bank, turn_rate
 
 
-#: Aircraft fields with a leading element axis (E, ...).
-_ELEMENT_FIELDS = ("element_mass", "element_position", "element_inertia", "incidence", "dihedral", "area",
-                   "deflection_mix", "incidence_mix", "tables", "stall_check", "stall_alpha", "r")
-
-
-def body_loads_by_element(aircraft: Aircraft, v_air: m.Vec, omega: m.Vec, controls: Controls, density):
-    """``jaxflight.core.aero.body_loads``, evaluated one element at a time under ``vmap`` and summed.
-
-    The same function of the same inputs (the core's per-element code is
-    called on one-element aircraft; thrust is added once): only the order of
-    the sum over elements differs, so results agree to rounding. Written so
-    because XLA:CPU compiles the core's unrolled element loop slowly under
-    forward-mode differentiation (minutes for a Jacobian), while the
-    element-vectorised graph is small (seconds).
-
-    Returns:
-      force (3-tuple, body, aero + thrust [N]), moment (3-tuple, body, about
-      the CG [N m]), stall (() bool), alpha_deg ((E,) [deg]).
-    """
-    from jaxflight.core.aero import body_loads
-
-    split = {k: jax.tree_util.tree_map(lambda x: x[:, None], getattr(aircraft, k)) for k in _ELEMENT_FIELDS}
-    per_element = aircraft.without_engine().replace(**split)
-    axes = jax.tree_util.tree_map(lambda _: None, per_element)
-    axes = axes.replace(**{k: jax.tree_util.tree_map(lambda _: 0, split[k]) for k in _ELEMENT_FIELDS})
-
-    def one(element):
-        force, moment, stall, alpha = body_loads(element, v_air, omega, controls, density)
-        return force, moment, stall, alpha[0]
-
-    force, moment, stall, alpha = jax.vmap(one, in_axes=(axes,))(per_element)
-    thrust = thrust_force(aircraft, controls.throttle, density, v_air[0])
-    force = (thrust + jnp.sum(force[0]), jnp.sum(force[1]), jnp.sum(force[2]))
-    return force, tuple(jnp.sum(c) for c in moment), jnp.any(stall), alpha
-
-
 def rigid_body_derivative(aircraft: Aircraft, y: Flat, controls: Controls, atmosphere, gravity):
-    """``jaxflight.core.dynamics.derivative`` (calm air) with ``body_loads_by_element``: the same equations.
+    """``jaxflight.core.dynamics.derivative`` in calm air, with the loads it computed on the way.
+
+    The core's element loads differentiate by their own rule (an element-vectorised JVP,
+    ``jaxflight.core.aero.summed_element_loads``), which is what ``jacfwd`` of the residual uses.
 
     Returns:
       (rate: Flat, force_body: 3-tuple [N], moment_body: 3-tuple [N m], stall: () bool, alpha_deg: (E,) [deg]).
     """
-    v_body = m.quat_rotate_inverse(y.quaternion, y.velocity)
-    density = atmosphere.density(y.position[2])
-    force_b, moment_b, stall, alpha = body_loads_by_element(aircraft, v_body, y.omega, controls, density)
-    rate = rigid_body_rates(y, force_b, moment_b, aircraft.mass, aircraft.inertia, aircraft.inertia_inv, gravity)
-    return rate, force_b, moment_b, stall, alpha
+    rate, d = derivative(aircraft, y, controls, atmosphere, CALM, gravity)
+    return rate, d.force_body, d.moment_body, d.stall, jnp.stack(d.alpha_deg)
 
 
 def _evaluate(aircraft: Aircraft, cond: TrimConditions, atmosphere, alpha, beta, throttle, elevator, aileron,

@@ -33,6 +33,7 @@ from typing import Any
 
 import jax
 import jax.numpy as jnp
+from jax.ad_checkpoint import checkpoint_name
 from jax.custom_derivatives import SymbolicZero
 
 from jaxflight.core import vecmath as m
@@ -44,6 +45,8 @@ from jaxflight.core.state import Controls
 from jaxflight.core.tables import TableArrays, coefficients
 
 _RAD2DEG = 180.0 / math.pi
+#: Name of the body loads (force, moment) for ``jax.checkpoint`` policies.
+LOADS_NAME = "jaxflight_body_loads"
 #: ``Dispersion`` fields that change an element's coefficient table values.
 COEFFICIENT_FIELDS = ("cl_scale", "cl_offset", "cd_scale", "cd_offset")
 _TINY_SPEED2 = 1e-12  # [m^2/s^2] below this an element feels no air
@@ -351,6 +354,10 @@ def body_loads(aircraft: Aircraft, v_air: m.Vec, omega: m.Vec, controls: Control
         thrust = thrust * dispersion.thrust_scale
     force, moment, alphas, stall = summed_element_loads(element_params(aircraft, dispersion), v_air, omega, surfaces,
                                                         density, (thrust, 0.0, 0.0))
+    # Named for checkpointing policies (``jaxflight.core.checkpointing``): a backward pass that
+    # saves these six numbers per step need not re-run the element kernel for them.
+    force = tuple(checkpoint_name(x, LOADS_NAME) for x in force)
+    moment = tuple(checkpoint_name(x, LOADS_NAME) for x in moment)
     return force, moment, stall > 0.5, alphas
 
 
@@ -450,6 +457,7 @@ def summed_element_loads(params: ElementParams, v_air, omega, surfaces, density,
 
 
 _FORCE_GENERIC = False  # A/B switch for benchmarks: always take the generic path
+_VALUE_FROM_UNROLLED = not __import__('os').environ.get('JF_VECVALUE')
 
 
 def _is_zero(t) -> bool:
@@ -578,7 +586,13 @@ def _condition_jvp(params: ElementParams, condition, force0, condition_t, t_f0, 
     # The value is the unrolled kernel's: the forward pass of a gradient runs at the speed of the
     # plain step (the vectorised value cost 31 against 7.5 us per step at N = 256); a backward
     # pass that recomputes the step evaluates both.
-    force, moment, alphas, stall_out = summed_element_loads(params, *condition, force0)
+    if _VALUE_FROM_UNROLLED:
+        force, moment, alphas, stall_out = summed_element_loads(params, *condition, force0)
+    else:
+        r = element_arms(params)
+        sums = sum_over_elements(*f, *m.cross(r, f))
+        force, moment = tuple(f0 + s for f0, s in zip(force0, sums[:3])), sums[3:6]
+        alphas, stall_out = [alpha[e] for e in range(num)], jnp.max(stall, axis=0)
 
     # the tangent
     t_v, t_w, t_s, t_rho = condition_t

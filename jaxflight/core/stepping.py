@@ -42,7 +42,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from jaxflight.core import integrators
+from jaxflight.core import checkpointing, integrators
 from jaxflight.core import vecmath as m
 from jaxflight.core.aircraft import Aircraft
 from jaxflight.core.dispersion import Dispersion, dispersed_mass_properties
@@ -295,11 +295,14 @@ def _stored(tree):
     return jax.tree_util.tree_unflatten(treedef, leaves)
 
 
-def fly_steps(flight: Flight, carry: Carry, k0, n: int, *, keep: Callable | None = None):
+def fly_steps(flight: Flight, carry: Carry, k0, n: int, *, keep: Callable | None = None, checkpoint="step"):
     """``n`` unguarded steps from global step ``k0`` (a ``lax.scan``).
 
     Args:
       keep: optional ``(carry_after, StepOutput) -> pytree`` saved at every step.
+      checkpoint: what reverse mode keeps of the forward pass
+        (``jaxflight.core.checkpointing``): "step" (default), "none", "sqrt",
+        "recursive", None or ``Nested``; no effect on values or forward mode.
     Returns:
       (carry, kept): kept has a leading axis n (None without ``keep``).
     """
@@ -307,7 +310,7 @@ def fly_steps(flight: Flight, carry: Carry, k0, n: int, *, keep: Callable | None
         c, out = one_step(flight, c, k0 + j)
         return c, (None if keep is None else keep(c, out))
 
-    return jax.lax.scan(body, carry, jnp.arange(n, dtype=jnp.int32))
+    return checkpointing.scan(body, carry, jnp.arange(n, dtype=jnp.int32), checkpoint=checkpoint)
 
 
 def guard_carry(flight: Flight, old: Carry, new: Carry, k_start, inputs_ok=True) -> Carry:
@@ -322,13 +325,16 @@ def guard_carry(flight: Flight, old: Carry, new: Carry, k_start, inputs_ok=True)
 
 
 def fly(flight: Flight, carry: Carry, steps: int, *, record_every: int = 1, record: Callable | None = None,
-        keep: Callable | None = None, k0=0):
+        keep: Callable | None = None, k0=0, checkpoint="step"):
     """``steps`` steps in records of ``record_every``, guarded after each record.
 
     Args:
       record: optional ``(carry) -> pytree`` taken after each record's guard.
       keep: optional per-step ``(carry_after, StepOutput) -> pytree`` (see ``fly_steps``).
       k0: global index of the first step.
+      checkpoint: the reverse-mode policy (``jaxflight.core.checkpointing``):
+        steps are recomputed one by one unless it is "none"; a ``Nested`` /
+        "sqrt" / "recursive" policy nests the loop over the records.
     Returns:
       (carry, records, kept): records with a leading axis steps // record_every
       (None without ``record``); kept (records, record_every, ...) or None.
@@ -336,13 +342,20 @@ def fly(flight: Flight, carry: Carry, steps: int, *, record_every: int = 1, reco
     if steps < 1 or record_every < 1 or steps % record_every:
         raise ValueError(f"steps ({steps}) must be a positive multiple of record_every ({record_every})")
 
+    n_records = steps // record_every
+    policy = checkpointing.resolve(checkpoint, n_records)
+    inner = "none" if policy == "none" else "step"
+
     def one_record(c, r):
         k_start = k0 + r * record_every
-        new, kept = fly_steps(flight, c, k_start, record_every, keep=keep)
+        new, kept = fly_steps(flight, c, k_start, record_every, keep=keep, checkpoint=inner)
         new = guard_carry(flight, c, new, k_start)
         return new, (None if record is None else record(new), kept)
 
-    carry, (records, kept) = jax.lax.scan(one_record, carry, jnp.arange(steps // record_every, dtype=jnp.int32))
+    # the records' loop: plain (each record's steps are checkpointed one by one), or nested
+    outer = policy if isinstance(policy, checkpointing.Nested) else "none"
+    carry, (records, kept) = checkpointing.scan(one_record, carry, jnp.arange(n_records, dtype=jnp.int32),
+                                                checkpoint=outer)
     return carry, records, kept
 
 
@@ -420,6 +433,13 @@ def validate_inputs(state: State, dt) -> None:
 
 @functools.partial(jax.jit, static_argnames=("integrator",))
 def _step_impl(aircraft, state, controls, dt, wind, atmosphere, gravity, dispersion, integrator):
+    # checkpointed (``checkpointing.remat_step``): in a user's own loop over ``step`` a reverse-mode
+    # gradient keeps the state and the body loads of each step, not all of the step's residuals
+    return checkpointing.remat_step(functools.partial(_step_body, integrator=integrator))(
+        aircraft, state, controls, dt, wind, atmosphere, gravity, dispersion)
+
+
+def _step_body(aircraft, state, controls, dt, wind, atmosphere, gravity, dispersion, *, integrator):
     y = flatten_state(state)
     wind_t = _wind_tuple(wind)
     y_new, _ = advance(aircraft, y, controls, jnp.where(dt > 0.0, dt, 0.0), wind=wind_t, atmosphere=atmosphere,
@@ -481,16 +501,16 @@ def environment_for(wind, steps: int):
     raise ValueError(f"wind must be (3,), (steps, 3) = ({steps}, 3) or a function (t, state) -> (3,); got shape {shape}")
 
 
-@functools.partial(jax.jit, static_argnames=("steps", "record_every"))
-def _rollout_impl(flight: Flight, state: State, *, steps: int, record_every: int):
+@functools.partial(jax.jit, static_argnames=("steps", "record_every", "checkpoint"))
+def _rollout_impl(flight: Flight, state: State, *, steps: int, record_every: int, checkpoint):
     carry, trajectory, _ = fly(flight, start(flight, state), steps, record_every=record_every,
-                               record=lambda c: unflatten_state(c.y, c.status))
+                               record=lambda c: unflatten_state(c.y, c.status), checkpoint=checkpoint)
     return unflatten_state(carry.y, carry.status), trajectory
 
 
 def rollout(aircraft: Aircraft, state: State, controls: ControlsLike, dt, steps: int, *, integrator: str = "euler",
             record_every: int = 1, atmosphere=None, wind: WindLike = None, gravity: float = STANDARD_GRAVITY,
-            t0=0.0, dispersion: Dispersion | None = None):
+            t0=0.0, dispersion: Dispersion | None = None, checkpoint="step"):
     """Simulate ``steps`` steps of one aircraft with ``lax.scan``.
 
     Args:
@@ -506,6 +526,14 @@ def rollout(aircraft: Aircraft, state: State, controls: ControlsLike, dt, steps:
       wind: None (calm), (3,) constant, (steps, 3) schedule, or a function
         ``(t, state) -> (3,)``; world-frame air velocity [m/s].
       gravity: [m/s^2]; t0: start time [s].
+      checkpoint: what a reverse-mode gradient keeps of the forward pass
+        (``jaxflight.core.checkpointing``, docs/gradients.md): "step" (the
+        default: each step recomputed once in the backward pass, keeping the
+        state and the six body loads per step), "none" (JAX's default, every
+        residual of every step), "sqrt" (nested loops, ~2 sqrt(n) states),
+        "recursive" (~2 log2(n) states, O(n log n) recomputation), or
+        ``checkpointing.Nested(levels)``. Values and forward-mode derivatives
+        do not depend on it.
     Returns:
       (final_state, trajectory): trajectory is a ``State`` whose leaves have a
       leading axis of length steps // record_every; entry k is the state at
@@ -528,7 +556,8 @@ def rollout(aircraft: Aircraft, state: State, controls: ControlsLike, dt, steps:
     flight = Flight(aircraft=aircraft, controller=controller, environment=environment_for(wind, steps),
                     dispersion=dispersion, atmosphere=ISA() if atmosphere is None else atmosphere, dt=dt, t0=t0,
                     gravity=gravity, integrator=integrator)
-    return _rollout_impl(flight, state, steps=steps, record_every=record_every)
+    checkpointing.resolve(checkpoint, steps // record_every)  # reject an unknown policy before tracing
+    return _rollout_impl(flight, state, steps=steps, record_every=record_every, checkpoint=checkpoint)
 
 
 __all__ = [
