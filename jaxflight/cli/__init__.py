@@ -39,16 +39,20 @@ def configure_cpu(host_devices: int | None = None) -> None:
     os.environ["XLA_FLAGS"] = flags.strip()
 
 
+AIRCRAFT_HELP = "a shipped aircraft ('bourg', 'bourg-seed', 'c172') or the path of an aircraft TOML file"
+
+
 def aircraft_from_spec(spec: str, flag: str = "--aircraft"):
-    """The aircraft a CLI flag names: ``bourg``, ``bourg-seed`` or the path of a TOML aircraft file."""
+    """The aircraft a CLI flag names: a shipped one (``bourg``, ``bourg-seed``, ``c172``) or a TOML file's path."""
     import jaxflight as jf
+    from jaxflight.io.aircraft_file import SHIPPED
 
     if spec == "bourg":
         return jf.bourg()
     if spec == "bourg-seed":
         return jf.bourg("seed")
-    if not os.path.exists(spec):
-        raise FileNotFoundError(f"{flag}: no such file {spec!r} (or use 'bourg' / 'bourg-seed')")
+    if not os.path.exists(spec) and spec not in SHIPPED:
+        raise FileNotFoundError(f"{flag}: no such file {spec!r} (or use one of {', '.join(sorted(SHIPPED))})")
     return jf.load_aircraft(spec)
 
 

@@ -25,7 +25,7 @@ import math
 import time
 from pathlib import Path
 
-from jaxflight.cli import aircraft_from_spec
+from jaxflight.cli import AIRCRAFT_HELP, aircraft_from_spec
 
 DEMO_GROUPS = {"wing": ["port aileron", "port flap", "starboard flap", "starboard aileron"],
                "elevator": ["port elevator", "starboard elevator"], "fin": ["fin"]}
@@ -35,7 +35,7 @@ def register(subparsers) -> None:
     p = subparsers.add_parser("fit", help="fit aircraft parameters to flight records; write the fitted aircraft",
                               formatter_class=argparse.ArgumentDefaultsHelpFormatter)
     p.add_argument("records", nargs="*", type=Path, help="flight record files (.npz or .csv)")
-    p.add_argument("--aircraft", default="bourg", help="'bourg', 'bourg-seed' or a path to an aircraft TOML file")
+    p.add_argument("--aircraft", default="bourg", help=AIRCRAFT_HELP + " (default bourg)")
     p.add_argument("--free", default="tables", help="comma list of free parameters: tables (= cl_scale,cd_scale), "
                    "cl_scale, cd_scale, cl_offset, cd_offset, cl_table, cd_table, incidence, control_gain, "
                    "thrust, mass, cg, inertia")

@@ -29,6 +29,10 @@ def register(subparsers) -> None:
     p = subparsers.add_parser("montecarlo", help="batched Monte Carlo of a dispersed fleet (scenario TOML)",
                               description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("scenario", nargs="?", default=None, help="scenario TOML file (default: the shipped default)")
+    p.add_argument("--aircraft", default=None,
+                   help="fly this aircraft instead of the scenario's: a shipped one ('bourg', 'bourg-seed', 'c172') "
+                        "or an aircraft TOML file; the autopilot's trim feed-forward and the initial pitch are "
+                        "then re-trimmed for it (jaxflight.trim at the airspeed target and the mean initial altitude)")
     p.add_argument("--n", type=int, default=DEFAULT_N, help=f"number of aircraft (default {DEFAULT_N})")
     p.add_argument("--seed", type=int, default=0, help="random seed; lane i uses fold_in(key(seed), i)")
     p.add_argument("--out", default="montecarlo_results", help="output folder (default ./montecarlo_results)")
@@ -73,6 +77,8 @@ def main(args: argparse.Namespace) -> int:
 
     t_start = time.perf_counter()
     scenario = default_scenario() if args.scenario is None else load_scenario(args.scenario)
+    if args.aircraft is not None:
+        scenario = with_aircraft(scenario, args.aircraft)
     out = Path(args.out)
     platform = jax.devices()[0].platform
     print(f"jaxflight montecarlo: scenario {scenario.name!r} ({args.scenario or 'built-in default'}), "
@@ -100,3 +106,44 @@ def main(args: argparse.Namespace) -> int:
     print(f"total {total:.1f} s (compile {result.timing['compile_s']:.1f} s, run {result.timing['run_s']:.1f} s)")
     sys.stdout.flush()
     return 0
+
+
+def with_aircraft(scenario, spec: str):
+    """``scenario`` flying the aircraft ``spec`` (shipped name or file), with its trims from ``jaxflight.trim``.
+
+    The autopilot's feed-forward (trim throttle, elevator, pitch) and the mean initial pitch are
+    replaced by the level trim of the new aircraft at the scenario's airspeed target and mean
+    initial altitude (a ``ValueError`` when it has none there).
+    """
+    import dataclasses
+    import math
+
+    import jaxflight as jf
+    from jaxflight.cli import aircraft_from_spec
+    from jaxflight.io.aircraft_file import SHIPPED
+
+    aircraft = aircraft_from_spec(spec)
+    name = spec if spec in SHIPPED and not os.path.exists(spec) else str(Path(spec).resolve())
+    scenario = scenario.replace(aircraft={"bourg-seed": "bourg_seed"}.get(name, name))
+    altitude = scenario.initial.altitude.mean
+    target = scenario.controls.airspeed_target
+    airspeed = (scenario.initial.airspeed if isinstance(target, str) else target).mean
+    point = jf.trim(aircraft, airspeed, altitude)
+    if not bool(point.converged):
+        raise ValueError(f"--aircraft {spec}: no level trim at {airspeed:g} m/s, {altitude:g} m: {point.describe()}")
+    pitch = math.degrees(float(point.pitch))
+    gains = dict(scenario.controls.gains)
+    gains.update(trim_throttle=float(point.controls.throttle), trim_elevator=float(point.controls.elevator),
+                 trim_pitch=pitch)
+    controls = dataclasses.replace(scenario.controls, gains=tuple(gains.items()),
+                                   constant=(("throttle", type(scenario.initial.pitch_deg).constant(
+                                       float(point.controls.throttle))),
+                                             ("elevator", type(scenario.initial.pitch_deg).constant(
+                                                 float(point.controls.elevator)))))
+    p0 = scenario.initial.pitch_deg
+    initial = dataclasses.replace(scenario.initial, pitch_deg=dataclasses.replace(
+        p0, a=pitch if p0.kind != "uniform" else pitch - 0.5 * (p0.b - p0.a),
+        b=p0.b if p0.kind != "uniform" else pitch + 0.5 * (p0.b - p0.a)))
+    print(f"jaxflight montecarlo: aircraft {aircraft.name}; trim at {airspeed:g} m/s, {altitude:g} m: pitch "
+          f"{pitch:.2f} deg, throttle {float(point.controls.throttle):.3f}, elevator {float(point.controls.elevator):.3f}")
+    return scenario.replace(controls=controls, initial=initial)

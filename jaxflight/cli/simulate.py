@@ -11,13 +11,13 @@ import math
 import time
 from pathlib import Path
 
-from jaxflight.cli import aircraft_from_spec
+from jaxflight.cli import AIRCRAFT_HELP, aircraft_from_spec
 
 
 def register(subparsers) -> None:
     p = subparsers.add_parser("simulate", help="simulate one aircraft or a batch; write npz, CSV and a plot",
                               formatter_class=argparse.ArgumentDefaultsHelpFormatter)
-    p.add_argument("--aircraft", default="bourg", help="'bourg', 'bourg-seed' or a path to an aircraft TOML file")
+    p.add_argument("--aircraft", default="bourg", help=AIRCRAFT_HELP + " (default bourg)")
     p.add_argument("--n", type=int, default=1, help="number of aircraft (lanes)")
     p.add_argument("--altitude", type=float, default=1000.0, help="initial altitude [m]")
     p.add_argument("--airspeed", type=float, default=55.0, help="initial airspeed [m/s]")
@@ -25,6 +25,9 @@ def register(subparsers) -> None:
     p.add_argument("--pitch", type=float, default=0.0, help="initial pitch [deg], + nose up")
     p.add_argument("--heading", type=float, default=0.0, help="initial heading [deg], + nose right")
     p.add_argument("--flight-path-angle", type=float, default=0.0, help="initial flight-path angle [deg]")
+    p.add_argument("--trim", action="store_true",
+                   help="start from the aircraft's trim (jaxflight.trim) at --airspeed, --altitude, --flight-path-angle"
+                        " (and --roll as the bank of a steady turn): sets pitch and every control")
     p.add_argument("--throttle", type=float, default=0.35, help="[0, 1]")
     p.add_argument("--elevator", type=float, default=0.0, help="[-1, 1], + trailing edge down (nose down)")
     p.add_argument("--aileron", type=float, default=0.0, help="[-1, 1], + roll right")
@@ -89,12 +92,27 @@ def run(args) -> int:
     key_alt, key_speed = jax.random.split(jax.random.PRNGKey(args.seed))
     altitude = args.altitude + args.spread_altitude * jax.random.normal(key_alt, (args.n,))
     airspeed = args.airspeed + args.spread_airspeed * jax.random.normal(key_speed, (args.n,))
-    state = jf.initial_state(altitude=altitude, airspeed=airspeed, roll=math.radians(args.roll),
-                             pitch=math.radians(args.pitch), heading=math.radians(args.heading),
-                             flight_path_angle=math.radians(args.flight_path_angle))
-    controls = jf.Controls(throttle=args.throttle, aileron=args.aileron, elevator=args.elevator,
-                           rudder=args.rudder, flap=args.flap)
     atmosphere = jf.ISA() if args.density is None else jf.ConstantAtmosphere(args.density)
+    pitch, controls = math.radians(args.pitch), jf.Controls(throttle=args.throttle, aileron=args.aileron,
+                                                            elevator=args.elevator, rudder=args.rudder, flap=args.flap)
+    if args.trim:
+        point = jf.trim(aircraft, args.airspeed, args.altitude, math.radians(args.flight_path_angle),
+                        bank_angle=math.radians(args.roll), flap=args.flap, atmosphere=atmosphere)
+        if not bool(point.converged):
+            raise ValueError(f"--trim: no trim of {aircraft.name} at {args.airspeed} m/s, {args.altitude} m: "
+                             f"{point.describe()}")
+        pitch, controls = float(point.pitch), point.controls
+        print(f"jaxflight simulate: trim at {args.airspeed:g} m/s, {args.altitude:g} m: pitch "
+              f"{math.degrees(pitch):.2f} deg, throttle {float(controls.throttle):.3f}, elevator "
+              f"{float(controls.elevator):.3f}, aileron {float(controls.aileron):.3f}, rudder {float(controls.rudder):.3f}")
+    state = jf.initial_state(altitude=altitude, airspeed=airspeed, roll=math.radians(args.roll),
+                             pitch=pitch, heading=math.radians(args.heading),
+                             flight_path_angle=math.radians(args.flight_path_angle))
+    if args.trim:  # the trimmed state itself (sideslip and turn rates included), heading 0, with the spreads
+        lane = lambda x: jnp.broadcast_to(x, (args.n,) + jnp.shape(x))  # noqa: E731
+        trimmed = jax.tree_util.tree_map(lane, point.state)
+        velocity = trimmed.velocity * (airspeed / args.airspeed)[:, None] if args.airspeed > 0 else trimmed.velocity
+        state = trimmed.replace(position=trimmed.position.at[:, 2].set(altitude), velocity=velocity)
     wind_vec = jnp.asarray(wind)
 
     simulate = jax.jit(jax.vmap(lambda s: jf.rollout(aircraft, s, controls, args.dt, steps, integrator=args.integrator,

@@ -30,7 +30,7 @@ from pathlib import Path
 
 import numpy as np
 
-from jaxflight.cli import aircraft_from_spec
+from jaxflight.cli import AIRCRAFT_HELP, aircraft_from_spec
 
 _GRID_FLAGS = {
     "airspeed": ("m/s", "true airspeed"),
@@ -102,8 +102,7 @@ def register(subparsers) -> None:
     p = subparsers.add_parser(
         "trim", help="trim over a grid of flight conditions; table, plots and modes",
         description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--aircraft", default="bourg",
-                   help="aircraft TOML file, or 'bourg' (default) / 'bourg-seed' for the shipped ones")
+    p.add_argument("--aircraft", default="bourg", help=AIRCRAFT_HELP + " (default bourg)")
     p.add_argument("--airspeed", required=True, help="true airspeed [m/s], e.g. 30:90:61")
     p.add_argument("--altitude", default="0", help="altitude [m], e.g. 0,3000 (default 0)")
     p.add_argument("--flight-path-angle", default="0", help="flight-path angle [deg], + climbing (default 0)")

@@ -393,24 +393,35 @@ def _to_jax(aircraft: Aircraft) -> Aircraft:
     return jax.tree_util.tree_map(lambda x: jnp.asarray(x, dtype=jnp.result_type(float)), aircraft)
 
 
+_DATA = Path(__file__).resolve().parent.parent / "data"
+
+#: Aircraft shipped with the package (``jaxflight/data``), by the name ``load_aircraft`` accepts.
+SHIPPED = {"bourg": "bourg.toml", "bourg-seed": "bourg_seed.toml", "bourg_seed": "bourg_seed.toml",
+           "c172": "c172.toml"}
+
+
 def load_aircraft(path: str | Path) -> Aircraft:
     """Load and validate an aircraft TOML file; returns an ``Aircraft`` in SI units.
 
+    Args:
+      path: a TOML file, or the name of a shipped aircraft (``SHIPPED``: "bourg",
+        "bourg-seed", "c172") when no file of that name exists.
     Raises:
       AircraftFileError: a field is missing, unknown, of the wrong type or out
         of range; the message names the file and the field.
-      FileNotFoundError: no such file.
+      FileNotFoundError: no such file (the message lists the shipped names).
     """
+    if isinstance(path, str) and path in SHIPPED and not Path(path).exists():
+        path = _DATA / SHIPPED[path]
     path = Path(path)
+    if not path.exists():
+        raise FileNotFoundError(f"no aircraft file {str(path)!r} (shipped aircraft: {', '.join(sorted(SHIPPED))})")
     text = path.read_bytes()
     try:
         data = tomllib.loads(text.decode("utf-8"))
     except (tomllib.TOMLDecodeError, UnicodeDecodeError) as err:
         raise AircraftFileError(str(path), "<file>", f"not valid TOML: {err}") from None
     return aircraft_from_dict(data, source=str(path))
-
-
-_DATA = Path(__file__).resolve().parent.parent / "data"
 
 
 def bourg(variant: str = "default") -> Aircraft:

@@ -330,8 +330,8 @@ class Outputs:
 class Scenario:
     """A complete Monte Carlo scenario (see the module doc; every field has a default).
 
-    aircraft: "bourg" (the seed's plane), "bourg_seed" or a path to an aircraft
-    TOML file (relative paths resolve against ``base_dir``).
+    aircraft: "bourg" (the seed's plane), "bourg_seed", another shipped aircraft
+    ("c172") or a path to an aircraft TOML file (relative paths resolve against ``base_dir``).
     """
 
     name: str = "scenario"
@@ -351,13 +351,15 @@ class Scenario:
 
     def load_aircraft(self, source: str = "<scenario>"):
         """The nominal ``Aircraft`` (SI). Raises ``ScenarioError`` (field 'aircraft') if it cannot be loaded."""
-        from jaxflight.io.aircraft_file import bourg, load_aircraft
+        from jaxflight.io.aircraft_file import SHIPPED, bourg, load_aircraft
 
         if self.aircraft == "bourg":
             return bourg()
         if self.aircraft == "bourg_seed":
             return bourg("seed")
         path = Path(self.aircraft)
+        if self.aircraft in SHIPPED and not (Path(self.base_dir) / path).exists():
+            return load_aircraft(self.aircraft)  # a shipped aircraft by name ("c172")
         if not path.is_absolute() and self.base_dir:
             path = Path(self.base_dir) / path
         try:
