@@ -165,7 +165,10 @@ def apply_dispersion(aircraft: Aircraft, dispersion: Dispersion | None) -> Aircr
     if dispersion.cg_offset is not None:
         changes["cg"] = aircraft.cg + _as_vector(dispersion.cg_offset)
     if dispersion.thrust_scale is not None:
-        changes["max_thrust"] = aircraft.max_thrust * dispersion.thrust_scale
+        # both engines: the propeller's thrust scales with its power and static thrust together
+        s = dispersion.thrust_scale
+        changes.update(max_thrust=aircraft.max_thrust * s, power=aircraft.power * s,
+                       static_thrust=aircraft.static_thrust * s)
     tables = aircraft.tables
     neutral = lambda name: 1.0 if name.endswith("_scale") else 0.0
     as_array = lambda name, v: (jnp.stack([jnp.asarray(neutral(name) if x is None else x, jnp.result_type(float))
