@@ -38,7 +38,7 @@ from jax.custom_derivatives import SymbolicZero
 from jaxflight.core import vecmath as m
 from jaxflight.core.aircraft import Aircraft
 from jaxflight.core.pytree import pytree_dataclass, static_field
-from jaxflight.core.dispersion import Dispersion
+from jaxflight.core.dispersion import Dispersion, element_entry
 from jaxflight.environment.atmosphere import SEA_LEVEL_DENSITY
 from jaxflight.core.state import Controls
 from jaxflight.core.tables import TableArrays, coefficients
@@ -186,16 +186,7 @@ def element_view(params: ElementParams, e: int) -> ElementParams:
     float: not dispersed, costs nothing); of an array, ``[..., e]`` (its last axis).
     """
     nominal = {f: jax.tree_util.tree_map(lambda x: x[e], getattr(params, f)) for f in _NOMINAL_FIELDS}
-    return params.replace(**nominal, **{f: _element_entry(getattr(params, f), f, e) for f in _DISPERSION_FIELDS})
-
-
-def _element_entry(value, name: str, e: int):
-    if value is None:
-        return None
-    item = value[e] if isinstance(value, tuple) else value[..., e]
-    if isinstance(item, (int, float)) and float(item) == (1.0 if name.endswith("_scale") else 0.0):
-        return None
-    return item
+    return params.replace(**nominal, **{f: element_entry(getattr(params, f), f, e) for f in _DISPERSION_FIELDS})
 
 
 def vectorisable(params: ElementParams) -> ElementParams:

@@ -72,13 +72,17 @@ class Dispersion:
         scale, 0 for an offset) counts as not dispersed, so that lanes of a fleet
         whose dispersion touches only some elements cost nothing for the others.
         """
-        value = getattr(self, name)
-        if value is None:
-            return None
-        item = value[e] if isinstance(value, tuple) else value[..., e]
-        if isinstance(item, (int, float)) and float(item) == (1.0 if name.endswith("_scale") else 0.0):
-            return None
-        return item
+        return element_entry(getattr(self, name), name, e)
+
+
+def element_entry(value, name: str, e: int):
+    """Entry ``e`` of a per-element dispersion field ``value`` named ``name`` (see ``Dispersion.element``)."""
+    if value is None:
+        return None
+    item = value[e] if isinstance(value, tuple) else value[..., e]
+    if isinstance(item, (int, float)) and float(item) == (1.0 if name.endswith("_scale") else 0.0):
+        return None
+    return item
 
 
 def validate_dispersion(dispersion: Dispersion | None, num_elements: int) -> None:
@@ -191,4 +195,4 @@ def apply_dispersion(aircraft: Aircraft, dispersion: Dispersion | None) -> Aircr
 
 
 __all__ = ["AIRCRAFT_FIELDS", "ELEMENT_FIELDS", "Dispersion", "apply_dispersion", "dispersed_mass_properties",
-           "element_arm", "mass_and_inertia_scale", "validate_dispersion"]
+           "element_arm", "element_entry", "mass_and_inertia_scale", "validate_dispersion"]
