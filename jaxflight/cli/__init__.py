@@ -21,6 +21,8 @@ SUBCOMMANDS = {
     "fit": "jaxflight.cli.fit",
     "train": "jaxflight.cli.train",
     "bench": "jaxflight.cli.bench",
+    "fly": "jaxflight.cli.fly",
+    "view": "jaxflight.cli.view",
 }
 
 

@@ -4,7 +4,7 @@ Written for ONE aircraft; batch with ``jax.vmap``. Its integrators live in an
 ``AutopilotState`` that the caller carries from step to step (see
 ``autopilot_rollout`` for a ``lax.scan`` loop, and ``jaxflight.montecarlo``).
 
-Loops (angles in the aerospace sense of ``jaxflight.state``: roll + right wing
+Loops (angles in the aerospace sense of ``jaxflight.core.state``: roll + right wing
 down, pitch + nose up, heading + nose right; aerospace body rates
 p = roll rate (+ right), q = pitch rate (+ nose up), r = yaw rate (+ nose right),
 i.e. p = omega_x, q = -omega_y, r = -omega_z in the simulator's x fwd / y port / z up body axes):
@@ -32,11 +32,11 @@ the error (conditional anti-windup). Outputs are clipped to the control
 ranges. Gains are plain pytree leaves, so they can be dispersed per lane,
 batched or differentiated.
 
-The defaults are for the seed's aircraft (``jaxflight.bourg()``) around
-55 m/s at 1000 m: the level-flight trim there, found by Newton iteration on
-the rigid-body rates and confirmed by simulation, is pitch -1.17 deg,
-elevator 0.289, throttle 0.0140 (the plane has 13 kN of thrust for 170 N of
-drag). The gains were chosen by simulation (tests/test_autopilot.py checks
+The feed-forward (``trim_*``) is never typed: ``trimmed_gains(aircraft,
+airspeed, altitude)`` takes it from the one trim solver for the aircraft at
+hand (the defaults here are 0, no feed-forward). The gains are for the
+default plane (``jaxflight.bourg()``) around 55 m/s at 1000 m, chosen by
+simulation (tests/test_autopilot.py checks
 the altitude band over 10 minutes of calm-air flight); the airspeed gains
 were raised from 0.02 and 0.002 for the default plane's propeller (about
 1.6 kN of thrust per unit throttle at 55 m/s, 1000 m; the old 13 kN engine
@@ -62,7 +62,7 @@ class AutopilotGains:
     """Trim feed-forward, gains and limits of the PID autopilot (SI; angles in rad).
 
     Attributes:
-      trim_throttle: () throttle feed-forward [0, 1].
+      trim_throttle: () throttle feed-forward [0, 1] (``trimmed_gains`` fills the three trim fields).
       trim_elevator: () elevator feed-forward [-1, 1].
       trim_pitch: () pitch attitude of level flight at the target speed [rad].
       k_altitude: () pitch command per altitude error [rad/m].
@@ -82,9 +82,9 @@ class AutopilotGains:
       max_airspeed_integral: () clamp of int(e_V) [m].
     """
 
-    trim_throttle: jax.Array = 0.0140
-    trim_elevator: jax.Array = 0.2886
-    trim_pitch: jax.Array = -1.17 * _DEG
+    trim_throttle: jax.Array = 0.0
+    trim_elevator: jax.Array = 0.0
+    trim_pitch: jax.Array = 0.0
     k_altitude: jax.Array = 0.008
     ki_altitude: jax.Array = 0.0002
     k_climb: jax.Array = 0.01
@@ -134,11 +134,18 @@ class AutopilotTargets:
     heading: jax.Array = 0.0
 
 
-def flight_angles(quaternion):
+def _is_zero(gain) -> bool:
+    """True for a gain that is the constant 0 (a Python number), known when tracing."""
+    return isinstance(gain, (int, float)) and gain == 0
+
+
+def flight_angles(quaternion, heading: bool = True):
     """(roll, pitch, heading) [rad] from a (w, x, y, z) body->world quaternion tuple.
 
     Same values as ``jaxflight.euler_from_quaternion``, with the simulator's
     vectorisable ``fast_atan2`` (XLA:CPU calls scalar libm for atan2/asin).
+    ``heading=False`` returns 0.0 for the heading (not computed: wings-level
+    autopilots never read it).
     """
     w, x, y, z = quaternion
     r00 = 1.0 - 2.0 * (y * y + z * z)
@@ -148,8 +155,9 @@ def flight_angles(quaternion):
     r22 = 1.0 - 2.0 * (x * x + y * y)
     pitch = m.fast_atan2(r20, m.safe_sqrt(1.0 - r20 * r20, 0.0))
     roll = m.fast_atan2(r21, r22)
-    heading = m.fast_atan2(-r10, r00)
-    return roll, pitch, heading
+    if not heading:
+        return roll, pitch, 0.0
+    return roll, pitch, m.fast_atan2(-r10, r00)
 
 
 def wrap_angle(a):
@@ -200,21 +208,55 @@ def autopilot(gains: AutopilotGains, ap: AutopilotState, targets: AutopilotTarge
 
 
 def autopilot_from_flat(gains, ap, targets, y, wind, dt):
-    """``autopilot`` fed from a ``jaxflight.dynamics.Flat`` state and the world wind 3-tuple [m/s].
+    """``autopilot`` fed from a ``jaxflight.core.dynamics.Flat`` state and the world wind 3-tuple [m/s].
 
     Airspeed is |v - wind| (what a pitot sees, turbulence included).
     """
     v_air = m.add(y.velocity, m.scale(-1.0, wind))
     airspeed = m.safe_sqrt(m.dot(v_air, v_air), 0.0)
-    roll, pitch, heading = flight_angles(y.quaternion)
+    roll, pitch, heading = flight_angles(y.quaternion, heading=not _is_zero(gains.k_heading))
     p, q, r = y.omega[0], -y.omega[1], -y.omega[2]
     return autopilot(gains, ap, targets, altitude=y.position[2], vertical_speed=y.velocity[2], airspeed=airspeed,
                      roll=roll, pitch=pitch, heading=heading, p=p, q=q, r=r, dt=dt)
 
 
+@pytree_dataclass
+class Autopilot:
+    """The PID autopilot as a controller of the core's protocol (``jaxflight.core.stepping``).
+
+    Attributes:
+      gains: ``AutopilotGains`` (trim feed-forward included: ``trimmed_gains``).
+      targets: ``AutopilotTargets``.
+    """
+
+    gains: AutopilotGains
+    targets: AutopilotTargets
+
+    def init(self, y):
+        zero = jnp.zeros_like(y.position[2])
+        return AutopilotState(zero, zero)
+
+    def step(self, cstate, k, t, y, wind, dt):
+        return autopilot_from_flat(self.gains, cstate, self.targets, y, wind, dt)
+
+
+def trimmed_gains(aircraft, airspeed: float, altitude: float, **overrides) -> AutopilotGains:
+    """``AutopilotGains`` whose feed-forward is the level trim of ``aircraft`` at (airspeed, altitude).
+
+    The trim comes from the one solver (``jaxflight.analysis.trim_cache.level_trim``,
+    cached per aircraft and condition); ``overrides`` set any gain (SI, radians).
+    """
+    from jaxflight.analysis.trim_cache import level_trim
+
+    point = level_trim(aircraft, airspeed, altitude)
+    values = {"trim_throttle": point.throttle, "trim_elevator": point.elevator, "trim_pitch": point.pitch}
+    values.update(overrides)
+    return AutopilotGains(**values)
+
+
 def autopilot_rollout(aircraft, state, gains: AutopilotGains, targets: AutopilotTargets, dt, steps: int, *,
                       record_every: int = 1, integrator: str = "euler", atmosphere=None, wind=None):
-    """Fly one aircraft under the autopilot (a ``lax.scan``; vmap it for a batch).
+    """Fly one aircraft under the autopilot (vmap it for a batch).
 
     Args:
       aircraft, state: as for ``jaxflight.rollout``.
@@ -229,40 +271,26 @@ def autopilot_rollout(aircraft, state, gains: AutopilotGains, targets: Autopilot
       the ``Controls`` applied at the last step of each record.
     Non-finite lanes are frozen and flagged ``STATUS_NONFINITE`` once per record, as in ``rollout``.
     """
-    from jaxflight.environment.atmosphere import ISA, STANDARD_GRAVITY
-    from jaxflight.core.dynamics import flatten_state, unflatten_state
-    from jaxflight.core.stepping import _guard, _raw_advance, _status_of
+    from jaxflight.core import stepping
+    from jaxflight.core.dynamics import unflatten_state
+    from jaxflight.environment.atmosphere import ISA
 
-    atmosphere = ISA() if atmosphere is None else atmosphere
     steps, record_every = int(steps), int(record_every)
-    if steps < 1 or record_every < 1 or steps % record_every:
-        raise ValueError(f"steps ({steps}) must be a positive multiple of record_every ({record_every})")
-
-    def one_step(carry, k):
-        y, status, ap, _ = carry
-        t = k * dt
-        w = (0.0, 0.0, 0.0) if wind is None else m.unstack(jnp.asarray(wind(t, unflatten_state(y, status))))
-        u, ap = autopilot_from_flat(gains, ap, targets, y, w, dt)
-        y = _raw_advance(aircraft, y, u, dt, w, atmosphere, STANDARD_GRAVITY, integrator)
-        return (y, status, ap, u), None
-
-    def record(carry, ks):
-        y_old, status, _, _ = carry
-        (y, _, ap, u), _ = jax.lax.scan(one_step, carry, ks)
-        y, status = _guard(y_old, status, y, dt)
-        return (y, status, ap, u), (unflatten_state(y, status), u)
-
-    zero = jnp.zeros_like(state.position[..., 0])
-    u0 = Controls(zero, zero, zero, zero, zero)
-    carry = (flatten_state(state), _status_of(state), AutopilotState(zero, zero), u0)
-    ks = jnp.arange(steps).reshape(steps // record_every, record_every)
-    (y, status, _, _), (trajectory, controls) = jax.lax.scan(record, carry, ks)
-    return unflatten_state(y, status), trajectory, controls
+    flight = stepping.Flight(aircraft=aircraft, controller=Autopilot(gains, targets),
+                             environment=stepping.environment_for(wind, steps),
+                             atmosphere=ISA() if atmosphere is None else atmosphere, dt=dt, integrator=integrator)
+    last_controls = lambda c, out: out.controls
+    carry, trajectory, controls = stepping.fly(flight, stepping.start(flight, state), steps,
+                                               record_every=record_every,
+                                               record=lambda c: unflatten_state(c.y, c.status), keep=last_controls)
+    controls = jax.tree_util.tree_map(lambda x: x[:, -1], controls)
+    return unflatten_state(carry.y, carry.status), trajectory, controls
 
 
 __all__ = [
     "ANGLE_FIELDS",
     "GAIN_FIELDS",
+    "Autopilot",
     "AutopilotGains",
     "AutopilotState",
     "AutopilotTargets",
@@ -270,5 +298,6 @@ __all__ = [
     "autopilot_from_flat",
     "autopilot_rollout",
     "flight_angles",
+    "trimmed_gains",
     "wrap_angle",
 ]

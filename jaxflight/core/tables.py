@@ -61,6 +61,7 @@ import jax.numpy as jnp
 import numpy as np
 from jax.custom_derivatives import SymbolicZero
 
+from jaxflight.core import vecmath as m
 from jaxflight.core.pytree import pytree_dataclass
 
 #: Order of the deflection states along a table's second axis.
@@ -289,8 +290,17 @@ def _blended_lookup_jvp(primals, tangents):
 _blended_lookup.defjvp(_blended_lookup_jvp, symbolic_zeros=True)
 
 
+def _scaled(value, scale, offset):
+    """scale * value + offset, skipping the parts that are None."""
+    if scale is not None:
+        value = value * scale
+    if offset is not None:
+        value = value + offset
+    return value
+
+
 def _smoothstep(u):
-    u = jnp.clip(u, 0.0, 1.0)
+    u = m.clip(u, 0.0, 1.0)
     return u * u * (3.0 - 2.0 * u)
 
 
@@ -298,71 +308,95 @@ _DEG_PER_RAD = 180.0 / np.pi
 
 
 def lifting_line(table: TableArrays, e: int, down, up):
-    """Lifting-line quantities of element ``e`` at flap deflection (down, up) (see the module doc).
+    """``lifting_line_row`` of element ``e`` (static index) of ``table``."""
+    return lifting_line_row(jax.tree_util.tree_map(lambda x: x[e], table), down, up)
+
+
+def lifting_line_row(table: TableArrays, down, up, cl_scale=None, cl_offset=None):
+    """Lifting-line quantities of one element at flap deflection (down, up) (see the module doc).
 
     Args:
-      table: the aircraft's ``TableArrays``; e: static element index.
+      table: one element's ``TableArrays`` row.
       down, up: () flap deflection towards the down / up table, each in [0, 1].
+      cl_scale, cl_offset: a lane's change of the C_L table (``s * table + o``;
+        ``jaxflight.core.dispersion``) or None: the slope a0 and the zero-lift
+        angle are those of the changed table, so that a dispersion applied in
+        the step equals the same dispersion baked into the table.
     Returns:
       (one_minus_k, alpha0_deg, induced): 1 - k with k = 1 / (1 + a0 / (pi e AR));
       the zero-lift angle at this deflection [deg]; 1 / (pi e AR) (0 without
       a finite wing, and then 1 - k = 0 exactly).
     """
-    knots, rows = table.knots[e], table.cl[e]
-    x_ref = table.zero_lift_alpha[e]
+    knots, rows = table.knots, table.cl
+    x_ref = table.zero_lift_alpha
     ds = _slope_changes(knots, rows[0])
     # slope of the neutral table on the segment that starts at or before x_ref [1/deg]
-    a0_deg = jnp.maximum(sum(ds[k] * (x_ref >= knots[k]) for k in range(knots.shape[-1] - 1)), 0.0)
-    span = table.span_efficiency[e] * table.aspect_ratio[e]
+    a0_deg = _scaled(sum(ds[k] * (x_ref >= knots[k]) for k in range(knots.shape[-1] - 1)), cl_scale, None)
+    a0_deg = jnp.maximum(a0_deg, 0.0)
+    span = table.span_efficiency * table.aspect_ratio
     finite = span > 0.0
     induced = jnp.where(finite, 1.0 / (np.pi * jnp.where(finite, span, 1.0)), 0.0)
     one_minus_k = 1.0 - 1.0 / (1.0 + a0_deg * _DEG_PER_RAD * induced)
-    cl_ref = _blend(jnp.stack([_ramp_sum(x_ref, knots, rows[j]) for j in range(3)]), down, up)
+    cl_ref = _scaled(_blend(jnp.stack([_ramp_sum(x_ref, knots, rows[j]) for j in range(3)]), down, up), cl_scale,
+                     cl_offset)
     sloped = a0_deg > 0.0
     alpha0 = x_ref - jnp.where(sloped, cl_ref / jnp.where(sloped, a0_deg, 1.0), 0.0)
-    alpha0 = (1.0 - table.symmetric[e]) * alpha0
+    alpha0 = (1.0 - table.symmetric) * alpha0
     return one_minus_k, alpha0, induced
 
 
-def element_coefficients(alpha_deg, sin_alpha, cos_alpha, deflection, table: TableArrays, e: int):
-    """C_L and C_D of element ``e`` at one angle of attack and deflection.
+def element_coefficients(alpha_deg, sin_alpha, cos_alpha, deflection, table: TableArrays, e: int, *,
+                         cl_scale=None, cl_offset=None, cd_scale=None, cd_offset=None):
+    """C_L and C_D of element ``e`` (static index) of ``table``: ``coefficients`` of its rows."""
+    return coefficients(alpha_deg, sin_alpha, cos_alpha, deflection, jax.tree_util.tree_map(lambda x: x[e], table),
+                        cl_scale=cl_scale, cl_offset=cl_offset, cd_scale=cd_scale, cd_offset=cd_offset)
+
+
+def coefficients(alpha_deg, sin_alpha, cos_alpha, deflection, table: TableArrays, *, cl_scale=None, cl_offset=None,
+                 cd_scale=None, cd_offset=None):
+    """C_L and C_D of one element at one angle of attack and deflection.
 
     Args:
       alpha_deg: () angle of attack in (-180, 180] [deg].
       sin_alpha, cos_alpha: () its sine and cosine (passed in: the caller has
         them from the velocity components, and trig would cost a libm call).
       deflection: () flap deflection, clipped to [-1, 1] (+1 = down table).
-      table: the aircraft's ``TableArrays``.
-      e: static element index.
+      table: one element's ``TableArrays`` row: knots (K,), cl and cd (3, K),
+        the rest ().
+      cl_scale, cl_offset, cd_scale, cd_offset: () per-lane changes of the
+        table values (``jaxflight.core.dispersion``), or None: the lookup
+        becomes s * lookup + o, which is the lookup of the table s * values + o.
     Returns:
       (cl, cd): two () arrays.
     """
-    knots = table.knots[e]
-    symmetric = table.symmetric[e]
+    knots = table.knots
+    symmetric = table.symmetric
     x = alpha_deg + symmetric * (jnp.abs(alpha_deg) - alpha_deg)
     odd_sign = 1.0 + symmetric * (jnp.where(alpha_deg < 0.0, -1.0, 1.0) - 1.0)
 
-    d = jnp.clip(deflection, -1.0, 1.0)
-    down = jnp.maximum(d, 0.0)
-    up = jnp.maximum(-d, 0.0)
+    d = m.clip(deflection, -1.0, 1.0)
+    down = m.maximum(d, 0.0)
+    up = m.maximum(-d, 0.0)
     # finite wing: the table is read at the effective angle (a no-op without one: 1 - k = 0)
-    one_minus_k, alpha0, induced = lifting_line(table, e, down, up)
+    one_minus_k, alpha0, induced = lifting_line_row(table, down, up, cl_scale, cl_offset)
     x = x - one_minus_k * (x - alpha0)
 
-    xc = jnp.clip(x, table.alpha_min[e], table.alpha_max[e])
-    cl_t = odd_sign * _blended_lookup(xc, down, up, knots, table.cl[e])
-    cd_t = _blended_lookup(xc, down, up, knots, table.cd[e])
+    xc = m.clip(x, table.alpha_min, table.alpha_max)
+    cl_t = _scaled(_blended_lookup(xc, down, up, knots, table.cl), cl_scale, cl_offset) * odd_sign
+    cd_t = _scaled(_blended_lookup(xc, down, up, knots, table.cd), cd_scale, cd_offset)
     cd_t = cd_t + induced * cl_t * cl_t
 
-    beyond = jnp.maximum(x - table.alpha_max[e], table.alpha_min[e] - x)
-    w = _smoothstep(beyond / table.blend_deg[e])
-    cd90 = table.cd90[e]
+    beyond = m.maximum(x - table.alpha_max, table.alpha_min - x)
+    # times the reciprocal, not a division: XLA:CPU gives every divide a kernel of its own (and
+    # copies its inputs' computation into it), in the derivative once per tangent direction
+    w = _smoothstep(beyond * (1.0 / table.blend_deg))
+    cd90 = table.cd90
     cl_plate = cd90 * sin_alpha * cos_alpha
-    cd_plate = table.cd0_plate[e] + cd90 * sin_alpha * sin_alpha
+    cd_plate = table.cd0_plate + cd90 * sin_alpha * sin_alpha
     cl = cl_t + w * (cl_plate - cl_t)
     cd = cd_t + w * (cd_plate - cd_t)
 
-    outside = (beyond > 0.0) & (table.seed_cliff[e] > 0.5)
+    outside = (beyond > 0.0) & (table.seed_cliff > 0.5)
     cl = jnp.where(outside, SEED_CLIFF_CL, cl)
     cd = jnp.where(outside, SEED_CLIFF_CD, cd)
     return cl, cd

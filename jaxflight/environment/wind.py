@@ -65,9 +65,9 @@ from typing import NamedTuple
 import jax
 import jax.numpy as jnp
 import numpy as np
-from jax.extend.random import threefry_2x32
 
 from jaxflight.core import vecmath as m
+from jaxflight.core.pytree import pytree_dataclass, static_field
 from jaxflight.core.tables import piecewise_linear
 
 FT = 0.3048  #: [m]
@@ -106,7 +106,7 @@ def steady_wind(speed, from_heading, vertical=0.0):
     Args:
       speed: () horizontal wind speed [m/s].
       from_heading: () direction the wind blows FROM [rad], in the heading
-        convention of ``jaxflight.state`` (0 = from world +x, +pi/2 = from
+        convention of ``jaxflight.core.state`` (0 = from world +x, +pi/2 = from
         world -y, i.e. clockwise seen from above). A headwind for an aircraft
         on heading psi has ``from_heading = psi``.
       vertical: () vertical air velocity [m/s], + up.
@@ -324,17 +324,29 @@ def _key_words(key):
     return jnp.asarray(key, jnp.uint32).reshape(-1)[-2:]
 
 
+def _mix32(x):
+    """A bijective 32-bit integer hash with full avalanche (Wellons' "lowbias32" finalizer)."""
+    x = x ^ (x >> jnp.uint32(16))
+    x = x * jnp.uint32(0x7FEB352D)
+    x = x ^ (x >> jnp.uint32(15))
+    x = x * jnp.uint32(0x846CA68B)
+    return x ^ (x >> jnp.uint32(16))
+
+
 def step_noise(key, step):
     """(5,) unit-variance, zero-mean driving noise for step ``step`` of the stream ``key``.
 
-    Counter-based: two Threefry-2x32 blocks of the key at counters (step, 0)
-    and (step, 1) give four 32-bit words, split into eight 16-bit integers;
-    the first five become uniform variates on (-sqrt 3, sqrt 3) (variance 1,
-    resolution 2^-16). Uniform rather than Gaussian draws are 4-8x cheaper
-    here (no inverse error function) and give the same spectrum and variance:
-    the filters only see second moments, and with correlation times of
-    hundreds of steps each output sample is a weighted sum of hundreds of draws,
-    Gaussian by the central limit theorem (tests/test_wind.py checks kurtosis 3).
+    Counter-based: the lane's two key words and the step index are hashed
+    (``_mix32``, five 32-bit hashes; a Threefry-2x32 block pair cost several
+    times as much per step, a large share of a turbulent Monte Carlo step)
+    into three 32-bit words, split into six 16-bit integers; the first five
+    become uniform variates on (-sqrt 3, sqrt 3) (variance 1, resolution
+    2^-16). Uniform rather than Gaussian draws are 4-8x cheaper here (no
+    inverse error function) and give the same spectrum and variance: the
+    filters only see second moments, and with correlation times of hundreds
+    of steps each output sample is a weighted sum of hundreds of draws,
+    Gaussian by the central limit theorem (tests/test_wind.py checks kurtosis
+    3, whiteness and the spectrum).
 
     Args:
       key: the lane's turbulence key (typed PRNG key or (2,) uint32 data).
@@ -342,8 +354,9 @@ def step_noise(key, step):
     """
     words = _key_words(key)
     k = jnp.asarray(step).astype(jnp.uint32)
-    counters = jnp.stack([k, k, jnp.zeros_like(k), jnp.ones_like(k)])
-    bits = threefry_2x32(words, counters)  # (4,) uint32
+    base = _mix32(_mix32(k ^ words[1]) ^ words[0])
+    golden = jnp.uint32(0x9E3779B9)
+    bits = jnp.stack([_mix32(base + golden * jnp.uint32(j + 1)) for j in range(3)])  # (3,) uint32
     halves = jnp.concatenate([bits >> jnp.uint32(16), bits & jnp.uint32(0xFFFF)])[:NOISE_DIM]
     unit = (halves.astype(jnp.float32) + 0.5) * (1.0 / 65536.0)  # (0, 1), mean 1/2
     return (unit - 0.5) * (2.0 * math.sqrt(3.0))
@@ -378,6 +391,77 @@ def body_to_world(quaternion, vector_body):
     return m.quat_rotate(quaternion, vector_body)
 
 
+# ----------------------------------------------------------------------------------------------
+# The wind of one lane as an environment of the core's protocol
+
+
+@pytree_dataclass
+class WindField:
+    """Environment (``jaxflight.core.stepping`` protocol): steady wind, a 1-cosine gust, Dryden turbulence.
+
+    The air velocity at step k is steady + gust(t) * gust_direction + R(q) u_g,
+    u_g the Dryden turbulence (body axes) advanced by one exact filter step per
+    simulator step, fed by the counter-based noise of ``step_noise(key, k)``
+    (so a lane's turbulence depends only on its key and the step index). The
+    filters' time constants use the airspeed relative to steady + gust.
+
+    Attributes (() arrays or Python floats, per lane):
+      steady: (3,) world-frame steady air velocity [m/s] (tuple or array).
+      gust_amplitude, gust_start, gust_duration: the gust [m/s], [s], [s]; None: no gust.
+      turbulence_key: (2,) uint32 key data of the lane's turbulence stream; None: no turbulence.
+      turbulence_start: (NOISE_DIM,) unit normal draws of the stationary initial filter state.
+      turbulence_scale: () factor on the Dryden intensities.
+      gust_direction: static 3-tuple, world frame (default vertical, up).
+      severity: static "light" | "moderate" | "severe".
+      ground_altitude: static, ground level [m] (Dryden parameters use height above it).
+    """
+
+    steady: tuple | jax.Array = (0.0, 0.0, 0.0)
+    gust_amplitude: jax.Array | None = None
+    gust_start: jax.Array | None = None
+    gust_duration: jax.Array | None = None
+    turbulence_key: jax.Array | None = None
+    turbulence_start: jax.Array | None = None
+    turbulence_scale: jax.Array = 1.0
+    gust_direction: tuple = static_field(default=(0.0, 0.0, 1.0))
+    severity: str = static_field(default="light")
+    ground_altitude: float = static_field(default=0.0)
+
+    def _mean_air(self, t):
+        w = tuple(self.steady) if isinstance(self.steady, tuple) else m.unstack(jnp.asarray(self.steady))
+        if self.gust_amplitude is not None:
+            g = one_minus_cosine(t, self.gust_start, self.gust_duration, self.gust_amplitude)
+            w = m.add(w, m.scale(g, self.gust_direction))
+        return w
+
+    def _parameters(self, y):
+        return dryden_parameters(y.position[2] - self.ground_altitude, self.severity, self.turbulence_scale)
+
+    def init(self, y):
+        """The turbulence filter state at t = 0 (stationary), or () without turbulence."""
+        if self.turbulence_key is None:
+            return ()
+        start = jnp.zeros(NOISE_DIM) if self.turbulence_start is None else self.turbulence_start
+        return dryden_stationary(start)
+
+    def air_at_start(self, y, estate):
+        """World air velocity 3-tuple [m/s] at t = 0 and state ``y`` (before the first step)."""
+        w = self._mean_air(0.0)
+        if self.turbulence_key is not None:
+            w = m.add(w, m.quat_rotate(y.quaternion, dryden_output(estate, self._parameters(y))))
+        return w
+
+    def step(self, estate, k, t, y, dt):
+        w = self._mean_air(t)
+        if self.turbulence_key is None:
+            return w, estate
+        v_rel = m.add(y.velocity, m.scale(-1.0, w))
+        speed = m.safe_sqrt(m.dot(v_rel, v_rel), 0.0)
+        noise = jnp.stack(m.materialize(*step_noise(self.turbulence_key, k)))
+        estate, gust_body = dryden_step(estate, noise, dt, speed, self._parameters(y))
+        return m.add(w, m.quat_rotate(y.quaternion, gust_body)), estate
+
+
 __all__ = [
     "FT",
     "KNOT",
@@ -386,6 +470,7 @@ __all__ = [
     "POE_SIGMA_FT_S",
     "SEVERITIES",
     "W20",
+    "WindField",
     "DrydenParameters",
     "DrydenState",
     "body_to_world",
