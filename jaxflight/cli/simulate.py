@@ -101,9 +101,15 @@ def run(args) -> int:
     atmosphere = jf.ISA() if args.density is None else jf.ConstantAtmosphere(args.density)
     pitch, controls = math.radians(args.pitch), jf.Controls(throttle=args.throttle, aileron=args.aileron,
                                                             elevator=args.elevator, rudder=args.rudder, flap=args.flap)
-    if args.trim:
-        point = jf.trim(aircraft, args.airspeed, args.altitude, math.radians(args.flight_path_angle),
-                        bank_angle=math.radians(args.roll), flap=args.flap, atmosphere=atmosphere)
+    if args.trim:  # solved in float64 (as `jaxflight trim` does by default), flown in the run's dtype
+        with jax.enable_x64(True):
+            ac64 = jax.tree_util.tree_map(lambda a: jnp.asarray(a, jnp.float64), aircraft)
+            point = jf.trim(ac64, args.airspeed, args.altitude, math.radians(args.flight_path_angle),
+                            bank_angle=math.radians(args.roll), flap=args.flap, atmosphere=atmosphere)
+            point = jax.tree_util.tree_map(np.asarray, point)
+        dtype = jnp.result_type(float)
+        point = jax.tree_util.tree_map(lambda a: jnp.asarray(a, dtype) if np.issubdtype(a.dtype, np.floating)
+                                       else jnp.asarray(a), point)
         if not bool(point.converged):
             raise ValueError(f"--trim: no trim of {aircraft.name} at {args.airspeed} m/s, {args.altitude} m: "
                              f"{point.describe()}")
