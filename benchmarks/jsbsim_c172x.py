@@ -17,6 +17,7 @@ Frames: JSBSim's body axes are x forward, y right, z down; jaxflight's x forward
 from __future__ import annotations
 
 import math
+import tempfile
 
 import numpy as np
 
@@ -26,11 +27,13 @@ FT = 0.3048
 LBF = 4.4482216152605
 DT_SIM = 1.0 / 120.0  # JSBSim's default rate
 MODEL = "c172x"
+_SCRATCH = tempfile.mkdtemp(prefix="jsbsim-out-")
 
 
 def new_fdm(model: str = MODEL):
     fdm = jsbsim.FGFDMExec(None)
     fdm.set_debug_level(0)
+    fdm.set_output_path(_SCRATCH)  # c172x asks for a CSV file (JSBout172B.csv): not in the working directory
     if not fdm.load_model(model):
         raise RuntimeError(f"JSBSim could not load {model}")
     fdm.disable_output()  # c172x asks for a CSV file (JSBout172B.csv) in the working directory

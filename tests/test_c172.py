@@ -102,9 +102,10 @@ def test_every_cli_command_takes_aircraft_c172(tmp_path, capsys):
     assert jf.load_aircraft(tmp_path / "fitted.toml").num_elements == 17
 
 
-def test_smoke_against_jsbsim_trim():
+def test_smoke_against_jsbsim_trim(tmp_path, monkeypatch):
     """Level trim at 50 m/s, 1000 m against JSBSim's c172x (skipped without the bench extra)."""
     jsbsim = pytest.importorskip("jsbsim")
+    monkeypatch.chdir(tmp_path)  # c172x writes JSBout172B.csv to the working directory
     fdm = jsbsim.FGFDMExec(None)
     fdm.set_debug_level(0)
     assert fdm.load_model("c172x")
