@@ -40,7 +40,7 @@ simulation (tests/test_autopilot.py checks
 the altitude band over 10 minutes of calm-air flight); the airspeed gains
 were raised from 0.02 and 0.002 for the default plane's propeller (about
 1.6 kN of thrust per unit throttle at 55 m/s, 1000 m; the old 13 kN engine
-made 0.02 a stiff loop). Trims for the default plane come from ``jf.trim``.
+made 0.02 a stiff loop).
 """
 
 from __future__ import annotations
