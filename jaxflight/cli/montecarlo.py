@@ -29,6 +29,9 @@ def register(subparsers) -> None:
     p = subparsers.add_parser("montecarlo", help="batched Monte Carlo of a dispersed fleet (scenario TOML)",
                               description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("scenario", nargs="?", default=None, help="scenario TOML file (default: the shipped default)")
+    p.add_argument("--aircraft", default=None,
+                   help="fly this aircraft instead of the scenario's: a shipped one ('bourg', 'bourg-seed', 'c172') "
+                        "or an aircraft TOML file (the scenario's \"trim\" values resolve to its level trim)")
     p.add_argument("--n", type=int, default=DEFAULT_N, help=f"number of aircraft (default {DEFAULT_N})")
     p.add_argument("--seed", type=int, default=0, help="random seed; lane i uses fold_in(key(seed), i)")
     p.add_argument("--out", default="montecarlo_results", help="output folder (default ./montecarlo_results)")
@@ -79,6 +82,8 @@ def main(args: argparse.Namespace) -> int:
 
     t_start = time.perf_counter()
     scenario = default_scenario() if args.scenario is None else load_scenario(args.scenario)
+    if args.aircraft is not None:
+        scenario = with_aircraft(scenario, args.aircraft)
     out = Path(args.out)
     platform = jax.devices()[0].platform
     print(f"jaxflight montecarlo: scenario {scenario.name!r} ({args.scenario or 'built-in default'}), "
@@ -108,3 +113,18 @@ def main(args: argparse.Namespace) -> int:
     print(f"total {total:.1f} s (compile {result.timing['compile_s']:.1f} s, run {result.timing['run_s']:.1f} s)")
     sys.stdout.flush()
     return 0
+
+
+def with_aircraft(scenario, spec: str):
+    """``scenario`` flying the aircraft ``spec`` (a shipped name or a file) instead of its own.
+
+    The scenario's "trim" values (the default's initial pitch and the autopilot's feed-forward)
+    then resolve to the new aircraft's level trim (``jaxflight.analysis.trim_cache``).
+    """
+    from jaxflight.cli import aircraft_from_spec
+    from jaxflight.io.aircraft_file import SHIPPED
+
+    aircraft = aircraft_from_spec(spec)  # fails early, with the flag's name, on a bad file
+    name = spec if spec in SHIPPED and not os.path.exists(spec) else str(Path(spec).resolve())
+    print(f"jaxflight montecarlo: aircraft {aircraft.name} ({spec})")
+    return scenario.replace(aircraft={"bourg-seed": "bourg_seed"}.get(name, name))

@@ -356,8 +356,8 @@ class Outputs:
 class Scenario:
     """A complete Monte Carlo scenario (see the module doc; every field has a default).
 
-    aircraft: "bourg" (the seed's plane), "bourg_seed" or a path to an aircraft
-    TOML file (relative paths resolve against ``base_dir``).
+    aircraft: "bourg" (the seed's plane), "bourg_seed", another shipped aircraft
+    ("c172") or a path to an aircraft TOML file (relative paths resolve against ``base_dir``).
     """
 
     name: str = "scenario"
@@ -377,13 +377,15 @@ class Scenario:
 
     def load_aircraft(self, source: str = "<scenario>"):
         """The nominal ``Aircraft`` (SI). Raises ``ScenarioError`` (field 'aircraft') if it cannot be loaded."""
-        from jaxflight.io.aircraft_file import bourg, load_aircraft
+        from jaxflight.io.aircraft_file import SHIPPED, bourg, load_aircraft
 
         if self.aircraft == "bourg":
             return bourg()
         if self.aircraft == "bourg_seed":
             return bourg("seed")
         path = Path(self.aircraft)
+        if self.aircraft in SHIPPED and not (Path(self.base_dir) / path).exists():
+            return load_aircraft(self.aircraft)  # a shipped aircraft by name ("c172")
         if not path.is_absolute() and self.base_dir:
             path = Path(self.base_dir) / path
         try:
@@ -430,7 +432,7 @@ def _dist(chk: _ScenarioChecker, parent: dict, key: str, where: str, default: Di
             chk.fail(f"{full}.dist", "a \"trim\" mean needs dist = \"normal\"")
         return Dist.trim(chk.number(value, "std", f"{full}.", nonnegative=True))
     if isinstance(value, bool) or not isinstance(value, (int, float, dict)):
-        chk.fail(full, f"must be a number or a distribution table {{ dist = \"normal\", mean = .., std = .. }}"
+        chk.fail(full, "must be a number or a distribution table { dist = \"normal\", mean = .., std = .. }"
                  + (" or \"trim\"" if trim_allowed else "") + f", got {type(value).__name__} {value!r}")
     if not isinstance(value, dict):
         v = chk.number(parent, key, where)
