@@ -234,7 +234,7 @@ def c172_toml(fitted: dict | None = None, note: str = "") -> str:
             'description = "Cessna 172P element model: public geometry, NACA 2412 / 0012 sections, refined against JSBSim c172x"',
             "", "[units]", 'length = "ft"', 'mass = "lb"', 'force = "lbf"', 'angle = "deg"', 'power = "hp"', "",
             "[propulsion]",
-            f"# 160 hp [POH]; eta 0.8 (typical); static thrust, throttle and blend exponents fitted to c172x's",
+            "# 160 hp [POH]; eta 0.8 (typical); static thrust, throttle and blend exponents fitted to c172x's",
             "# engine and propeller thrust at 1000 m (benchmarks/c172_jsbsim.py, thrust map).",
             f"power = {eng['power']:.6g}",
             f"static_thrust = {eng['static_thrust']:.6g}" + ("  # fitted" if "static_thrust" in fitted.get("engine", {}) else ""),

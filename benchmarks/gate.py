@@ -5,7 +5,9 @@
 
 Second check (``OVERHEAD_PARTS``): the rate of a per-lane dispersed fleet and of the Monte Carlo
 kernel on the default scenario over the bare step's (``core_overhead.py``), each against the
-baseline's ratio with the same rule.
+baseline's ratio with the same rule. Third check (``check_gradient``): the rate of the reverse-mode
+gradient through a 1000-step float32 Euler rollout (N = 256, the default checkpoint policy) over
+the forward pass's (``gradient_throughput.py``), same rule.
 
 What is measured: aircraft-steps/s of jaxflight (float32, Euler, N = 16384, step_throughput.py's
 compiled case, batch sharded over the XLA host devices) and of the plain-C reference
@@ -136,13 +138,61 @@ def check_overhead(baseline: dict, threshold: float, rounds: int, log=print) -> 
     return ok_all
 
 
+#: what the gate checks: the step against C, the overhead parts, the gradient.
+CHECKS = ("step", "overhead", "gradient")
+#: the gradient check's case (``gradient_throughput.build_cases``).
+GRADIENT_N, GRADIENT_STEPS, GRADIENT_CASE = 256, 1000, "grad[step]"
+_GRADIENT: dict = {}
+
+
+def measure_gradient(rounds: int = 5) -> float:
+    """Rate of the gradient case over the forward pass's (evaluations/s over evaluations/s), interleaved."""
+    import jax
+
+    from . import gradient_throughput
+
+    if not _GRADIENT:
+        cases = gradient_throughput.build_cases(GRADIENT_N, GRADIENT_STEPS, "euler", policies=("step",), jvp=False)
+        for name, (fn, args) in cases.items():
+            compiled = jax.jit(fn).lower(*args).compile()
+
+            def call(k, compiled=compiled, args=args):
+                for _ in range(k):
+                    out = compiled(*args)
+                jax.block_until_ready(out)
+
+            _GRADIENT[name] = (call, 1.0)
+    rates = interleaved_rates(_GRADIENT, rounds=rounds, target_s=0.3)
+    return max(rates[GRADIENT_CASE]) / max(rates["forward"])
+
+
+def check_gradient(baseline: float | None, threshold: float, rounds: int, log=print) -> bool:
+    """Gradient / forward rate >= threshold x the baseline's (one retry); True when no baseline is recorded."""
+    if baseline is None:
+        log("gate: no baseline for gradient / forward; skipped (record one with --record)")
+        return True
+
+    def ratio(r):
+        value = measure_gradient(r)
+        log(f"gate: gradient / forward = {value:.3f} ({1 / value:.2f}x the forward time; baseline {baseline:.3f})")
+        return value
+
+    return check_with_retry(ratio, baseline, threshold, rounds, log=log)[0]
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog="python -m benchmarks gate", description=__doc__.split("\n\n")[0])
     ap.add_argument("--baseline", type=Path, default=BASELINE, help="baseline JSON (default: %(default)s)")
     ap.add_argument("--record", action="store_true", help="measure and write the baseline instead of checking")
     ap.add_argument("--rounds", type=int, default=5, help="interleaved rounds (best of; default 5)")
     ap.add_argument("--threshold", type=float, default=None, help="fraction of the baseline ratio (default 0.7)")
+    ap.add_argument("--checks", default=",".join(CHECKS),
+                    help="comma list of the checks to run (or record): %(default)s")
     args = ap.parse_args(argv)
+    checks = [c.strip() for c in args.checks.split(",") if c.strip()]
+    unknown = sorted(set(checks) - set(CHECKS))
+    if unknown or "step" not in checks:
+        ap.error(f"--checks {args.checks!r}: use a comma list of {', '.join(CHECKS)} including 'step'")
     t0 = time.perf_counter()
     first = {}
 
@@ -157,8 +207,12 @@ def main(argv=None) -> int:
     if args.record:
         measure_ratio(args.rounds)
         m = first["m"]
-        m["overhead"] = measure_overhead(args.rounds)
-        print(f"gate: feature / bare step: {m['overhead']}")
+        if "overhead" in checks:
+            m["overhead"] = measure_overhead(args.rounds)
+            print(f"gate: feature / bare step: {m['overhead']}")
+        if "gradient" in checks:
+            m["gradient"] = measure_gradient(args.rounds)
+            print(f"gate: gradient / forward: {m['gradient']:.3f}")
         info = timing.machine_info()
         m.update(threshold=THRESHOLD if args.threshold is None else args.threshold, cpu_model=info["cpu_model"],
                  cores=info["cores"], date=info["date"], command="python -m benchmarks gate --record",
@@ -175,6 +229,9 @@ def main(argv=None) -> int:
     threshold = args.threshold if args.threshold is not None else base.get("threshold", THRESHOLD)
     ok, _ = check_with_retry(measure_ratio, base["ratio"], threshold, args.rounds)
     if ok:  # a failed step gate is a failure already; the overhead check would only add minutes
-        ok = check_overhead(base.get("overhead", {}), threshold, args.rounds)
+        if "overhead" in checks:
+            ok = check_overhead(base.get("overhead", {}), threshold, args.rounds)
+        if "gradient" in checks:
+            ok = check_gradient(base.get("gradient"), threshold, args.rounds) and ok
     print(f"gate: {time.perf_counter() - t0:.0f} s")
     return 0 if ok else 1

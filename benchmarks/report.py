@@ -102,6 +102,23 @@ def montecarlo_text(m: dict) -> str:
     return f"Monte Carlo (default scenario, statistics on): N = {n}: {_fmt(rate / 1e6)} M aircraft-steps/s"
 
 
+def gradient_row(g: dict) -> str:
+    """One table row for a gradient-section row (``gradient_throughput.measure``'s, or the older suite's)."""
+    what = g.get("case", g.get("mode"))
+    if "error" in g:
+        return f"| {what} through {g['steps']} steps, N = {g['N']} | {g['error']} |"
+    if "case" in g:  # gradient_throughput.measure
+        temp = g.get("temp_bytes_per_aircraft")
+        mem = f"; XLA temp {temp / 1024:.1f} KiB per aircraft" if temp is not None else ""
+        return (f"| {what} through {g['steps']} steps, N = {g['N']}, {g['dtype']} {g['integrator']} | "
+                f"{g['ratio_to_forward']:.2f}x the forward time ({_fmt(g['aircraft_steps_per_s'] / 1e6)} M "
+                f"aircraft-steps/s){mem}; compile {g['compile_s']:.0f} s |")
+    return (f"| {what} through {g['steps']} steps, N = {g['N']}, float32 Euler | "
+            f"{_fmt(g['steps_per_s'] / 1e6)} M aircraft-steps/s; XLA temp "
+            f"{g['xla_memory_bytes'].get('temp', 0) / 2**20:.1f} MiB "
+            f"({g['temp_bytes_per_aircraft'] / 1024:.1f} KiB per aircraft); compile {g['compile_s']:.0f} s |")
+
+
 def other_table(doc: dict) -> str:
     res = doc["results"]
     lines = ["| what | number |", "|---|---|"]
@@ -122,13 +139,7 @@ def other_table(doc: dict) -> str:
         lines.append(f"| peak RSS of the whole suite process (all implementations, N up to 1e6) | "
                      f"{mem['peak_rss_bytes_process'] / 2**20:.0f} MiB |")
     for g in res.get("gradient", []):
-        if "error" in g:
-            lines.append(f"| {g['mode']} through {g['steps']} steps, N = {g['N']} | {g['error']} |")
-            continue
-        lines.append(f"| {g['mode']} through {g['steps']} steps, N = {g['N']}, float32 Euler | "
-                     f"{_fmt(g['steps_per_s'] / 1e6)} M aircraft-steps/s; XLA temp "
-                     f"{g['xla_memory_bytes'].get('temp', 0) / 2**20:.1f} MiB "
-                     f"({g['temp_bytes_per_aircraft'] / 1024:.1f} KiB per aircraft); compile {g['compile_s']:.0f} s |")
+        lines.append(gradient_row(g))
     roof = res.get("roofline")
     if roof:
         f = roof["flops_per_step"]

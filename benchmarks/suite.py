@@ -238,60 +238,13 @@ def state_bytes_per_aircraft(dtype: str) -> int:
     return 13 * np.dtype(dtype).itemsize + 4
 
 
-def gradient_section(n: int, steps: int = 1000, repeats: int = 3) -> list:
-    """Reverse-mode gradient of the mean final altitude w.r.t. the initial velocities, through a
-    ``steps``-step ``lax.scan`` of ``jf.step`` (float32, Euler), without and with ``jax.checkpoint``
-    on the scan body; the forward rollout alone for scale. XLA's temp buffer size is the memory
-    the backward pass needs (the saved residuals)."""
-    import jax
-    import jax.numpy as jnp
+def gradient_section(n: int, steps: int = 1000, rounds: int = 3) -> list:
+    """Reverse- and forward-mode derivatives through a ``steps``-step rollout against the forward pass
+    (float32, Euler and RK4, every checkpoint policy; ``gradient_throughput.measure``): compile time,
+    time per evaluation, ratio to the forward time, XLA temp bytes per aircraft."""
+    from . import gradient_throughput
 
-    import jaxflight as jf
-
-    aircraft = jf.bourg()
-    init = initial_states(n)
-    controls = jf.Controls(throttle=CONTROLS["throttle"], elevator=CONTROLS["elevator"])
-
-    def final_altitude(vel0, checkpoint):
-        s0 = jf.State(init.position, vel0, init.quaternion, init.angular_velocity, init.status)
-
-        def body(s, _):
-            return jax.vmap(lambda x: jf.step(aircraft, x, controls, DT))(s), None
-
-        if checkpoint:
-            body = jax.checkpoint(body)
-        final, _ = jax.lax.scan(body, s0, None, length=steps)
-        return jnp.mean(final.position[:, 2])
-
-    rows = []
-    for name, fn in (("forward", lambda v: final_altitude(v, False)),
-                     ("grad", jax.grad(lambda v: final_altitude(v, False))),
-                     ("grad+checkpoint", jax.grad(lambda v: final_altitude(v, True)))):
-        try:
-            t0 = time.perf_counter()
-            compiled = jax.jit(fn).lower(init.velocity).compile()
-            compile_s = time.perf_counter() - t0
-            box = {}
-
-            def call(k, compiled=compiled, box=box):
-                for _ in range(k):
-                    box["g"] = compiled(init.velocity)
-                jax.block_until_ready(box["g"])
-
-            r = timing.best_rate(call, n * steps, target_s=0.5, repeats=repeats)
-        except Exception as err:  # noqa: BLE001 - out of memory, say: report and go on
-            rows.append(dict(mode=name, N=n, steps=steps, error=f"{type(err).__name__}: {str(err)[:300]}"))
-            print(f"    {name:16s} N={n}: {rows[-1]['error']}", flush=True)
-            continue
-        mem = _memory_analysis(compiled)
-        rows.append(dict(mode=name, N=n, steps=steps, dtype="float32", integrator="euler",
-                         steps_per_s=r["rate"], seconds_per_eval=r["seconds"] / r["calls"],
-                         compile_s=round(compile_s, 2), xla_memory_bytes=mem,
-                         temp_bytes_per_aircraft=mem.get("temp", 0) / n if mem else None,
-                         finite=bool(np.all(np.isfinite(np.asarray(box["g"]))))))
-        print(f"    {name:16s} N={n} {steps} steps: {r['rate'] / 1e6:8.3f} M aircraft-steps/s, "
-              f"compile {compile_s:.0f} s, XLA temp {mem.get('temp', 0) / 2**20:.1f} MiB", flush=True)
-    return rows
+    return gradient_throughput.measure(n, steps, rounds=rounds, log=lambda *a, **k: print("  ", *a, **k))
 
 
 def _script(name: str, args: list, timeout: float) -> dict:
@@ -472,7 +425,7 @@ def run_suite(quick: bool, sections=SECTIONS, impls=IMPLS, out: Path | None = No
                              * 1024)
 
     if "gradient" in sections:
-        print("gradient through a 1000-step rollout (reverse mode; compiles take minutes)", flush=True)
+        print("gradient through a 1000-step rollout (reverse and forward mode, against the forward pass)", flush=True)
         res["gradient"] = gradient_section(n=256)
 
     if "roofline" in sections:

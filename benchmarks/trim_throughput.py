@@ -3,9 +3,10 @@
     python benchmarks/trim_throughput.py            # 10,000 points, both solvers
     python benchmarks/trim_throughput.py --quick    # 1,000 points, broyden only
 
-The grid is 100 airspeeds (38-100 m/s) x 20 altitudes (0-3000 m) x 5 flight-path
-angles (0-4 deg) of the seed's plane: all trimmable, so every point must come
-back converged (max |residual| < 1e-10). Compilation is timed apart from
+The grid is 100 airspeeds (38-60 m/s) x 20 altitudes (0-3000 m) x 5 flight-path
+angles (0-2 deg) of the default plane (its 180 hp propeller climbs 2 deg up to about 62 m/s
+at 3000 m; the seed's 3000 lbf plane had a grid to 100 m/s and 4 deg): all trimmable, so every
+point must come back converged (max |residual| < 1e-10). Compilation is timed apart from
 running (the first call); the run time is the median of ``--repeats`` calls
 of ``jaxflight.trim`` on the whole batch, including the host-side
 preparation and the transfer of the results. The machine's load average is
@@ -36,8 +37,8 @@ import jaxflight as jf
 
 
 def grid(n_speed: int, n_alt: int, n_gamma: int):
-    v, h, g = np.meshgrid(np.linspace(38.0, 100.0, n_speed), np.linspace(0.0, 3000.0, n_alt),
-                          np.radians(np.linspace(0.0, 4.0, n_gamma)), indexing="ij")
+    v, h, g = np.meshgrid(np.linspace(38.0, 60.0, n_speed), np.linspace(0.0, 3000.0, n_alt),
+                          np.radians(np.linspace(0.0, 2.0, n_gamma)), indexing="ij")
     return jnp.asarray(v.ravel()), jnp.asarray(h.ravel()), jnp.asarray(g.ravel())
 
 

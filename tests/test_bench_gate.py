@@ -50,14 +50,44 @@ def test_gate_fails_on_a_doubled_step_and_passes_without():
 
 def test_gate_command_records_and_checks(tmp_path, capsys):
     base = tmp_path / "baseline.json"
-    assert gate.main(["--record", "--baseline", str(base), "--rounds", "2"]) == 0
+    # the step check only (the overhead and gradient checks compile a Monte Carlo kernel and a
+    # gradient: minutes under the suite's compiler flags; their rule is tested on its own below)
+    assert gate.main(["--record", "--baseline", str(base), "--rounds", "2", "--checks", "step"]) == 0
     doc = json.loads(base.read_text())
     assert doc["ratio"] > 0 and doc["N"] == 16384 and doc["dtype"] == "float32" and doc["threshold"] == 0.7
-    assert gate.main(["--baseline", str(base), "--rounds", "2"]) == 0
+    assert "overhead" not in doc and "gradient" not in doc
+    assert gate.main(["--baseline", str(base), "--rounds", "2", "--checks", "step"]) == 0
     doc["ratio"] *= 3.0  # as if jaxflight had been 3x faster relative to C when the baseline was taken
     base.write_text(json.dumps(doc))
-    assert gate.main(["--baseline", str(base), "--rounds", "1"]) == 1
+    assert gate.main(["--baseline", str(base), "--rounds", "1", "--checks", "step"]) == 1
     assert "FAIL" in capsys.readouterr().out
+    with pytest.raises(SystemExit):
+        gate.main(["--baseline", str(base), "--checks", "step,speed"])
+
+
+def test_gradient_check_fails_on_a_slower_gradient_and_retries_once(monkeypatch):
+    """check_gradient's rule on given measurements: a gradient that became 2x slower relative to the
+    forward pass fails (after its one retry); an honest one passes; no baseline is a skip, not a pass."""
+    calls = []
+
+    def measured(value):
+        def measure(rounds):
+            calls.append(rounds)
+            return value
+        return measure
+
+    monkeypatch.setattr(gate, "measure_gradient", measured(0.19 / 2))
+    assert not gate.check_gradient(0.19, 0.7, rounds=3, log=lambda *a: None)
+    assert calls == [3, 6]
+    monkeypatch.setattr(gate, "measure_gradient", measured(0.18))
+    assert gate.check_gradient(0.19, 0.7, rounds=3, log=lambda *a: None)
+    lines = []
+    assert gate.check_gradient(None, 0.7, rounds=3, log=lines.append) and "skipped" in lines[0]
+
+
+def test_committed_baseline_holds_every_check():
+    doc = json.loads(gate.BASELINE.read_text())
+    assert set(doc["overhead"]) == set(gate.OVERHEAD_PARTS) and 0 < doc["gradient"] < 1
 
 
 def test_committed_baseline_is_a_ratio_for_the_gate_case():

@@ -123,6 +123,8 @@ def test_rk4_converges_at_fourth_order(bourg64):
             s = jf.step(bourg64, s, controls, dt, integrator="rk4")
         return np.asarray(s.position)
 
-    ref = fly(0.005, 400)
-    errors = [np.linalg.norm(fly(dt, n) - ref) for dt, n in ((0.04, 50), (0.02, 100))]
+    # 4 s at dt = 0.08 and 0.04 s: with the finite-wing, propeller plane the 0.02 s error (~1e-6 m)
+    # is already down at the level of the model's C1 blends (smoothstep post-stall), so larger steps
+    ref = fly(0.005, 800)
+    errors = [np.linalg.norm(fly(dt, n) - ref) for dt, n in ((0.08, 50), (0.04, 100))]
     assert 10.0 < errors[0] / errors[1] < 22.0

@@ -326,3 +326,26 @@ def test_rollout_checkpoint_policies_same_values_and_gradients(x64):
         assert float(grad) == pytest.approx(float(central), rel=1e-6)
     with pytest.raises(ValueError, match="checkpoint="):
         jf.rollout(ac, state, jf.Controls(), 0.01, 4, checkpoint="all")
+
+
+def test_loads_kernels_agree_in_values_and_gradients(x64):
+    """rollout(loads_kernel="vectorised") (the fit's and trim's choice) flies the same aircraft as the
+    default unrolled kernel: the same states (Euler and RK4) and state Jacobians with respect to the
+    elevator (Euler), with a dispersion."""
+    ac = jf.bourg()
+    state = jf.initial_state(altitude=900.0, airspeed=50.0, roll=0.2, angular_velocity=(0.05, 0.02, -0.03))
+    disp = Dispersion(mass_scale=1.03, cg_offset=(0.02, 0.0, -0.01), thrust_scale=0.95)
+
+    def final(elevator, kernel, integrator="euler", steps=20):
+        u = jf.Controls(throttle=0.55, elevator=elevator, aileron=0.05)
+        s, _ = jf.rollout(ac, state, u, 0.02, steps, integrator=integrator, dispersion=disp, loads_kernel=kernel,
+                          record_every=steps)
+        return jnp.concatenate([s.position, s.velocity, s.quaternion, s.angular_velocity])
+
+    for integrator in ("euler", "rk4"):
+        a, b = (final(-0.05, k, integrator) for k in ("unrolled", "vectorised"))
+        np.testing.assert_allclose(a, b, rtol=1e-12, atol=1e-10)
+    ja, jb = (jax.jacfwd(lambda e, k=k: final(e, k))(-0.05) for k in ("unrolled", "vectorised"))
+    np.testing.assert_allclose(ja, jb, **RULE_TOL)
+    with pytest.raises(ValueError, match="kernel="):
+        jf.rollout(ac, state, jf.Controls(), 0.01, 4, loads_kernel="looped")

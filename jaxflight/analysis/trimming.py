@@ -41,9 +41,9 @@ every iteration (6-9 iterations from the generic start); ``method="broyden"``
 with Broyden's rank-one secant updates, rebuilding it after repeated
 rejected steps (about 20 residual evaluations, each about a fifth of the cost
 of a Jacobian: 2.5x the throughput; see benchmarks/trim_throughput.py). The
-residual evaluates the core's rigid-body derivative
-(``jaxflight.core.dynamics.derivative``), whose element loads carry an
-element-vectorised derivative rule: the Jacobians compile in seconds. The bounded unknowns are smooth reparametrisations of free
+residual evaluates the core's rigid-body equations with the core's element
+loads in their element-vectorised kernel (``loads_kernel="vectorised"``)
+and their derivative rule: the solver and its Jacobians compile in seconds. The bounded unknowns are smooth reparametrisations of free
 variables z (so they can never leave their range):
 
     alpha    = alpha_mid + alpha_half tanh(z0)   in (alpha_lo, alpha_hi), the wing's
@@ -299,15 +299,17 @@ def _unpack(cond: TrimConditions, x, mode: str):
 
 
 def rigid_body_derivative(aircraft: Aircraft, y: Flat, controls: Controls, atmosphere, gravity):
-    """``jaxflight.core.dynamics.derivative`` in calm air, with the loads it computed on the way.
+    """``jaxflight.core.dynamics.derivative`` in calm air (the same equations), with its loads.
 
-    The core's element loads differentiate by their own rule (an element-vectorised JVP,
-    ``jaxflight.core.aero.summed_element_loads``), which is what ``jacfwd`` of the residual uses.
+    The element loads are the core's with the element-vectorised kernel
+    (``derivative(..., loads_kernel="vectorised")``: the same numbers to rounding,
+    a smaller program for the solver's loops) and the core's derivative rule,
+    which ``jacfwd`` of the residual uses.
 
     Returns:
       (rate: Flat, force_body: 3-tuple [N], moment_body: 3-tuple [N m], stall: () bool, alpha_deg: (E,) [deg]).
     """
-    rate, d = derivative(aircraft, y, controls, atmosphere, CALM, gravity)
+    rate, d = derivative(aircraft, y, controls, atmosphere, CALM, gravity, loads_kernel="vectorised")
     return rate, d.force_body, d.moment_body, d.stall, jnp.stack(d.alpha_deg)
 
 

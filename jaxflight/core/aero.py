@@ -145,6 +145,10 @@ class ElementParams:
         or None; the same for every element (not indexed).
       seed_angle (static): the seed's angle of attack asin(d . n) instead of
         the flow-plane angle (``Aircraft.angle_of_attack == "seed"``).
+      kernel (static): how the value is computed, "unrolled" (the element
+        loop unrolled into a few fused kernels: the fastest step) or
+        "vectorised" (the (E,)-array formulation: a smaller program, faster to
+        compile; trim's solver uses it). The derivative is the same either way.
     """
 
     r: jax.Array
@@ -163,6 +167,7 @@ class ElementParams:
     incidence_offset: Any = None
     cg_offset: Any = None
     seed_angle: bool = static_field(default=False)
+    kernel: str = static_field(default="unrolled")
 
 
 #: ``ElementParams`` fields holding a lane's per-element dispersion.
@@ -172,14 +177,19 @@ _NOMINAL_FIELDS = ("r", "normal0", "chord0", "incidence_mix", "deflection_mix", 
                    "stall_check")
 
 
-def element_params(aircraft: Aircraft, dispersion: Dispersion | None = None) -> ElementParams:
+KERNELS = ("unrolled", "vectorised")
+
+
+def element_params(aircraft: Aircraft, dispersion: Dispersion | None = None, kernel: str = "unrolled") -> ElementParams:
     """The per-element inputs of the loads, (E, ...) leaves, from ``aircraft`` and a lane's ``dispersion``."""
+    if kernel not in KERNELS:
+        raise ValueError(f"kernel={kernel!r}: use one of {', '.join(KERNELS)}")
     normal0, chord0 = aircraft.element_axes()
     disp = {} if dispersion is None else {f: getattr(dispersion, f) for f in (*_DISPERSION_FIELDS, "cg_offset")}
     return ElementParams(r=aircraft.r, normal0=normal0, chord0=chord0, incidence_mix=aircraft.incidence_mix,
                          deflection_mix=aircraft.deflection_mix, area=aircraft.area, table=aircraft.tables,
                          stall_alpha=aircraft.stall_alpha, stall_check=aircraft.stall_check,
-                         seed_angle=aircraft.angle_of_attack == "seed", **disp)
+                         seed_angle=aircraft.angle_of_attack == "seed", kernel=kernel, **disp)
 
 
 def element_view(params: ElementParams, e: int) -> ElementParams:
@@ -317,7 +327,7 @@ def element_loads(el: ElementParams, v_air: m.Vec, omega: m.Vec, surfaces: tuple
 
 
 def body_loads(aircraft: Aircraft, v_air: m.Vec, omega: m.Vec, controls: Controls, density,
-               dispersion: Dispersion | None = None):
+               dispersion: Dispersion | None = None, *, kernel: str = "unrolled"):
     """Aerodynamic plus thrust force and moment in the body frame, for one aircraft.
 
     Args:
@@ -327,6 +337,8 @@ def body_loads(aircraft: Aircraft, v_air: m.Vec, omega: m.Vec, controls: Control
       controls: pilot controls (clipped here).
       density: () air density [kg/m^3].
       dispersion: this lane's ``Dispersion`` from the nominal aircraft, or None.
+      kernel: "unrolled" (default, the fastest step) or "vectorised" (faster
+        to compile; same numbers to rounding, same derivative).
     Returns:
       force: 3-tuple, body frame, aerodynamic + thrust [N];
       moment: 3-tuple, body frame, about the CG [N m];
@@ -343,8 +355,8 @@ def body_loads(aircraft: Aircraft, v_air: m.Vec, omega: m.Vec, controls: Control
     thrust = thrust_force(aircraft, u.throttle, density, v_air[0])
     if dispersion is not None and dispersion.thrust_scale is not None:
         thrust = thrust * dispersion.thrust_scale
-    force, moment, alphas, stall = summed_element_loads(element_params(aircraft, dispersion), v_air, omega, surfaces,
-                                                        density, (thrust, 0.0, 0.0))
+    force, moment, alphas, stall = summed_element_loads(element_params(aircraft, dispersion, kernel), v_air, omega,
+                                                        surfaces, density, (thrust, 0.0, 0.0))
     # Named for checkpointing policies (``jaxflight.core.checkpointing``): a backward pass that
     # saves these six numbers per step need not re-run the element kernel for them.
     force = tuple(checkpoint_name(x, LOADS_NAME) for x in force)
@@ -442,13 +454,13 @@ def summed_element_loads(params: ElementParams, v_air, omega, surfaces, density,
       product; forward mode with many tangents (``jacfwd``) reuses the matrix;
     * any element parameter (fitting): ``jax.jvp`` of the vectorised formulation.
     """
+    if params.kernel == "vectorised":
+        return vectorised_element_sum(params, v_air, omega, surfaces, density, force0)
     out = _unrolled_element_sum(params, v_air, omega, surfaces, density, force0)
     dtype = jnp.result_type(*out[0], *out[1])
     return out[0], out[1], out[2], out[3].astype(dtype)
 
 
-_FORCE_GENERIC = False  # A/B switch for benchmarks: always take the generic path
-_VALUE_FROM_UNROLLED = not __import__('os').environ.get('JF_VECVALUE')
 
 
 def _is_zero(t) -> bool:
@@ -464,7 +476,7 @@ def _summed_element_loads_jvp(primals, tangents):
     t_params, t_v, t_w, t_s, t_rho, t_f0 = tangents
     condition_t = (t_v, t_w, t_s, t_rho)
     has = lambda tree: any(not _is_zero(t) for t in jax.tree_util.tree_leaves(tree, is_leaf=_is_zero))
-    if has(t_params) or _FORCE_GENERIC:
+    if has(t_params):
         return _generic_jvp(primals, tangents)
     active = tuple(has(t) for t in condition_t)
     if not any(active):
@@ -575,9 +587,9 @@ def _condition_jvp(params: ElementParams, condition, force0, condition_t, t_f0, 
     drho = next(columns) if active[3] else None
 
     # The value is the unrolled kernel's: the forward pass of a gradient runs at the speed of the
-    # plain step (the vectorised value cost 31 against 7.5 us per step at N = 256); a backward
-    # pass that recomputes the step evaluates both.
-    if _VALUE_FROM_UNROLLED:
+    # plain step (the vectorised value cost 31 against 7.5 us per step at N = 256). With the
+    # vectorised kernel the value comes from the pieces computed here already.
+    if params.kernel == "unrolled":
         force, moment, alphas, stall_out = summed_element_loads(params, *condition, force0)
     else:
         r = element_arms(params)

@@ -176,7 +176,10 @@ def _nested(f, init, xs, n: int, levels: int, segment: int | None):
         skip = lambda c, _: (c, jax.tree_util.tree_map(lambda s: jnp.zeros(s.shape, s.dtype), y_shape))
         return jax.lax.cond(valid, f, skip, carry, x)
 
-    body = remat_step(guarded)
+    # The innermost level saves nothing but its input: a name the per-step policy would save (the
+    # body loads) becomes a residual of every enclosing level too (JAX's partial evaluation applies
+    # the inner policy), so the outermost loop would keep it for every step: memory linear in n.
+    body = jax.checkpoint(guarded, prevent_cse=False)
     for size in reversed(sizes[1:]):
         body = jax.checkpoint(functools.partial(jax.lax.scan, body, length=size), prevent_cse=False)
         body = _as_scan_body(body)

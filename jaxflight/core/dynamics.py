@@ -112,7 +112,8 @@ def rigid_body_rates(y: Flat, force_body: m.Vec, moment_body: m.Vec, mass, inert
 
 
 def derivative(aircraft: Aircraft, y: Flat, controls: Controls, atmosphere, wind: m.Vec,
-               gravity: float = STANDARD_GRAVITY, dispersion: Dispersion | None = None):
+               gravity: float = STANDARD_GRAVITY, dispersion: Dispersion | None = None, *,
+               loads_kernel: str = "unrolled"):
     """State derivative of one aircraft and the diagnostics of its loads.
 
     Args:
@@ -123,6 +124,9 @@ def derivative(aircraft: Aircraft, y: Flat, controls: Controls, atmosphere, wind
       wind: world-frame air velocity, 3-tuple [m/s].
       gravity: [m/s^2], acting along world -z.
       dispersion: this lane's ``Dispersion`` from ``aircraft``, or None.
+      loads_kernel: how the element loads are computed (``aero.body_loads``'s
+        ``kernel``): "unrolled" (the fastest step) or "vectorised" (a smaller
+        program: faster to trace and compile; the same numbers to rounding).
     Returns:
       (rate: Flat, diagnostics: Diagnostics).
     """
@@ -130,7 +134,8 @@ def derivative(aircraft: Aircraft, y: Flat, controls: Controls, atmosphere, wind
     v_air_world = m.add(y.velocity, m.scale(-1.0, wind))
     v_air_body = m.quat_rotate_inverse(q, v_air_world)
     density = atmosphere.density(y.position[2])
-    force_b, moment_b, stall, alphas = body_loads(aircraft, v_air_body, y.omega, controls, density, dispersion)
+    force_b, moment_b, stall, alphas = body_loads(aircraft, v_air_body, y.omega, controls, density, dispersion,
+                                               kernel=loads_kernel)
     mass, inertia_scale = mass_and_inertia_scale(aircraft, dispersion)
     rate = rigid_body_rates(y, force_b, moment_b, mass, aircraft.inertia, aircraft.inertia_inv, gravity,
                             inertia_scale)

@@ -11,6 +11,7 @@ from __future__ import annotations
 import jax
 import jax.numpy as jnp
 
+from jaxflight.core.checkpointing import remat_step
 from jaxflight.core.vecmath import materialize, rsqrt
 from jaxflight.core.dynamics import Flat, kinematic_rates
 
@@ -67,6 +68,13 @@ def rk4(f, y: Flat, dt):
     The arithmetic is the textbook one, term for term: stage i evaluates f
     at y + (c_i dt) k_{i-1}, c = (1/2, 1/2, 1), and the increment is
     ((k1 + 2 k2) + 2 k3) + k4, over 6.
+
+    Reverse mode: each of the scanned stages is rematerialised
+    (``checkpointing.remat_step``: the backward pass re-runs the stage from its
+    input, keeping the body loads), whatever the rollout's policy. Saving the
+    stages' residuals instead made the RK4 gradient 2.5x slower and its
+    compile 2x longer (benchmarks/gradient_throughput.py, docs/gradients.md).
+    Values and forward-mode derivatives do not change.
     """
     k1, aux = f(y)
     k1 = jax.tree_util.tree_map(lambda a: a + jnp.zeros_like(a + 0.0 * dt), k1)
@@ -79,7 +87,7 @@ def rk4(f, y: Flat, dt):
 
     dtype = jnp.result_type(*jax.tree_util.tree_leaves(k1))
     coeffs = (jnp.array([0.5, 0.5, 1.0], dtype), jnp.array([2.0, 2.0, 1.0], dtype))
-    (_, acc), _ = jax.lax.scan(stage, (k1, k1), coeffs)
+    (_, acc), _ = jax.lax.scan(remat_step(stage), (k1, k1), coeffs)
     return _finish(_axpy(dt, jax.tree_util.tree_map(lambda a: a / 6.0, acc), y)), aux
 
 

@@ -61,7 +61,7 @@ CALM = (0.0, 0.0, 0.0)
 
 def advance(aircraft: Aircraft, y: Flat, controls: Controls, dt, *, wind: m.Vec = CALM, atmosphere=None,
             integrator: str = "euler", gravity: float = STANDARD_GRAVITY,
-            dispersion: Dispersion | None = None) -> tuple[Flat, Diagnostics]:
+            dispersion: Dispersion | None = None, loads_kernel: str = "unrolled") -> tuple[Flat, Diagnostics]:
     """One unguarded integrator step of one aircraft.
 
     Args:
@@ -73,17 +73,19 @@ def advance(aircraft: Aircraft, y: Flat, controls: Controls, dt, *, wind: m.Vec 
       atmosphere: ``ISA()`` (default) or ``ConstantAtmosphere``.
       integrator: "euler", "semi_implicit" or "rk4".
       gravity: [m/s^2] along world -z.
+      loads_kernel: "unrolled" (default, the fastest step) or "vectorised"
+        (faster to compile: the fit uses it); see ``dynamics.derivative``.
     Returns:
       (y_next, diagnostics): the diagnostics of the loads at ``y`` (the
       integrator's first evaluation).
     """
     atmosphere = ISA() if atmosphere is None else atmosphere
-    rate = functools.partial(_rate, aircraft, controls, atmosphere, wind, gravity, dispersion)
+    rate = functools.partial(_rate, aircraft, controls, atmosphere, wind, gravity, dispersion, loads_kernel)
     return integrators.get(integrator)(rate, y, dt)
 
 
-def _rate(aircraft, controls, atmosphere, wind, gravity, dispersion, y):
-    return derivative(aircraft, y, controls, atmosphere, wind, gravity, dispersion)
+def _rate(aircraft, controls, atmosphere, wind, gravity, dispersion, loads_kernel, y):
+    return derivative(aircraft, y, controls, atmosphere, wind, gravity, dispersion, loads_kernel=loads_kernel)
 
 
 def all_finite(tree) -> jax.Array:
@@ -227,6 +229,7 @@ class Flight:
       atmosphere: ``ISA()`` or ``ConstantAtmosphere``.
       dt: () step [s]; t0: () time of global step 0 [s]; gravity: [m/s^2].
       integrator: "euler", "semi_implicit" or "rk4" (static).
+      loads_kernel: "unrolled" or "vectorised" (static; ``advance``).
     """
 
     aircraft: Aircraft
@@ -239,6 +242,7 @@ class Flight:
     t0: Any = 0.0
     gravity: float = static_field(default=STANDARD_GRAVITY)
     integrator: str = static_field(default="euler")
+    loads_kernel: str = static_field(default="unrolled")
 
 
 class Carry(NamedTuple):
@@ -277,7 +281,8 @@ def one_step(flight: Flight, carry: Carry, k) -> tuple[Carry, StepOutput]:
     wind, estate = _stored((tuple(wind), estate))
     controls, cstate = _stored(flight.controller.step(carry.controller, k, t, y, wind, flight.dt))
     y_next, diag = advance(flight.aircraft, y, controls, flight.dt, wind=wind, atmosphere=flight.atmosphere,
-                           integrator=flight.integrator, gravity=flight.gravity, dispersion=flight.dispersion)
+                           integrator=flight.integrator, gravity=flight.gravity, dispersion=flight.dispersion,
+                           loads_kernel=flight.loads_kernel)
     mstate = carry.monitor
     if flight.monitor is not None:
         mstate, hold = flight.monitor.step(mstate, k, y, y_next, controls, wind, diag)
@@ -334,7 +339,8 @@ def fly(flight: Flight, carry: Carry, steps: int, *, record_every: int = 1, reco
       k0: global index of the first step.
       checkpoint: the reverse-mode policy (``jaxflight.core.checkpointing``):
         steps are recomputed one by one unless it is "none"; a ``Nested`` /
-        "sqrt" / "recursive" policy nests the loop over the records.
+        "sqrt" / "recursive" policy nests the loop over the records and,
+        inside each record, the loop over its steps.
     Returns:
       (carry, records, kept): records with a leading axis steps // record_every
       (None without ``record``); kept (records, record_every, ...) or None.
@@ -344,7 +350,11 @@ def fly(flight: Flight, carry: Carry, steps: int, *, record_every: int = 1, reco
 
     n_records = steps // record_every
     policy = checkpointing.resolve(checkpoint, n_records)
-    inner = "none" if policy == "none" else "step"
+    nested = isinstance(policy, checkpointing.Nested)
+    # a nested policy nests both loops: over the records, and over the steps inside each record
+    # (with few records, say one record of all the steps, the outer nesting alone would keep
+    # every step's state)
+    inner = "none" if policy == "none" else (checkpoint if nested else "step")
 
     def one_record(c, r):
         k_start = k0 + r * record_every
@@ -353,7 +363,7 @@ def fly(flight: Flight, carry: Carry, steps: int, *, record_every: int = 1, reco
         return new, (None if record is None else record(new), kept)
 
     # the records' loop: plain (each record's steps are checkpointed one by one), or nested
-    outer = policy if isinstance(policy, checkpointing.Nested) else "none"
+    outer = policy if nested else "none"
     carry, (records, kept) = checkpointing.scan(one_record, carry, jnp.arange(n_records, dtype=jnp.int32),
                                                 checkpoint=outer)
     return carry, records, kept
@@ -510,7 +520,7 @@ def _rollout_impl(flight: Flight, state: State, *, steps: int, record_every: int
 
 def rollout(aircraft: Aircraft, state: State, controls: ControlsLike, dt, steps: int, *, integrator: str = "euler",
             record_every: int = 1, atmosphere=None, wind: WindLike = None, gravity: float = STANDARD_GRAVITY,
-            t0=0.0, dispersion: Dispersion | None = None, checkpoint="step"):
+            t0=0.0, dispersion: Dispersion | None = None, checkpoint="step", loads_kernel: str = "unrolled"):
     """Simulate ``steps`` steps of one aircraft with ``lax.scan``.
 
     Args:
@@ -534,6 +544,9 @@ def rollout(aircraft: Aircraft, state: State, controls: ControlsLike, dt, steps:
         "recursive" (~2 log2(n) states, O(n log n) recomputation), or
         ``checkpointing.Nested(levels)``. Values and forward-mode derivatives
         do not depend on it.
+      loads_kernel: "unrolled" (default: the fastest step) or "vectorised"
+        (a smaller program, faster to compile: the fit's choice); see
+        ``dynamics.derivative``.
     Returns:
       (final_state, trajectory): trajectory is a ``State`` whose leaves have a
       leading axis of length steps // record_every; entry k is the state at
@@ -555,7 +568,7 @@ def rollout(aircraft: Aircraft, state: State, controls: ControlsLike, dt, steps:
             lambda x: jnp.broadcast_to(x, (steps,)) if jnp.ndim(x) == 0 else x, controller.controls))
     flight = Flight(aircraft=aircraft, controller=controller, environment=environment_for(wind, steps),
                     dispersion=dispersion, atmosphere=ISA() if atmosphere is None else atmosphere, dt=dt, t0=t0,
-                    gravity=gravity, integrator=integrator)
+                    gravity=gravity, integrator=integrator, loads_kernel=loads_kernel)
     checkpointing.resolve(checkpoint, steps // record_every)  # reject an unknown policy before tracing
     return _rollout_impl(flight, state, steps=steps, record_every=record_every, checkpoint=checkpoint)
 

@@ -198,7 +198,14 @@ def element_groups(aircraft: Aircraft, groups="auto") -> dict:
 
 
 def _ballast_index(ac: Aircraft) -> int:
+    """The element whose mass 'cg' / 'inertia' move: the heaviest mass-only one, else the heaviest drag-only one.
+
+    (A drag-only element, such as the fuselage drag element, carries its drag with it: its arm
+    moves by the CG change, a small effect the fitted model and ``apply_parameters`` share.)
+    """
     inert = ~_has_aero(ac)
+    if not inert.any():
+        inert = (np.abs(np.asarray(ac.tables.cl)).max(axis=(1, 2)) == 0) & (np.asarray(ac.element_mass) > 0)
     if not inert.any():
         raise FitError("free 'cg' / 'inertia' move or reshape a mass-only element (table = \"none\"), and this "
                        "aircraft has none; add one (e.g. the fuselage or a ballast point with table = \"none\")")
@@ -292,7 +299,10 @@ def _make_blocks(ac: Aircraft, free: tuple, groups, priors: Mapping, bounds: Map
             labels = [f"control_gain[{CONTROL_AXES[j]}]" for j in used]
             nominal = np.ones(len(used))
         elif kind == "thrust":
-            labels, nominal = ["max_thrust"], np.array([float(ac.max_thrust)])
+            if float(ac.max_thrust) > 0.0:  # the seed's constant-thrust engine: its full-throttle thrust [N]
+                labels, nominal = ["max_thrust"], np.array([float(ac.max_thrust)])
+            else:  # a propeller: one factor on its power and static thrust (thrust x factor at every speed)
+                labels, nominal = ["thrust_scale"], np.array([1.0])
         elif kind == "mass":
             labels, nominal = ["mass"], np.array([float(ac.mass)])
         elif kind == "cg":
@@ -341,7 +351,10 @@ def _apply_params(ac: Aircraft, values: dict, basis: dict, ballast: int) -> Airc
         gain = 1.0 + (values["control_gain"] - 1.0) @ basis["control_gain"]
         ac = ac.replace(deflection_mix=ac.deflection_mix * gain, incidence_mix=ac.incidence_mix * gain)
     if "thrust" in values:
-        ac = ac.replace(max_thrust=values["thrust"][0])
+        if float(ac.max_thrust) > 0.0:
+            ac = ac.replace(max_thrust=values["thrust"][0])
+        else:
+            ac = ac.replace(power=ac.power * values["thrust"][0], static_thrust=ac.static_thrust * values["thrust"][0])
     m, pos, loc = ac.element_mass, ac.element_position, ac.element_inertia
     if "mass" in values:
         s = values["mass"][0] / jnp.sum(m)
@@ -357,7 +370,7 @@ def _apply_params(ac: Aircraft, values: dict, basis: dict, ballast: int) -> Airc
     return ac.replace(element_mass=m, element_position=pos, element_inertia=loc).with_mass_properties()
 
 
-_LABEL_KIND = {"max_thrust": "thrust", "mass": "mass", "cg_x": "cg", "cg_y": "cg", "cg_z": "cg", "Ixx": "inertia",
+_LABEL_KIND = {"max_thrust": "thrust", "thrust_scale": "thrust", "mass": "mass", "cg_x": "cg", "cg_y": "cg", "cg_z": "cg", "Ixx": "inertia",
                "Iyy": "inertia", "Izz": "inertia"}
 
 
@@ -499,7 +512,7 @@ def _segment_predict(x_ac, zn, seg, nominal, atmosphere, pdata, cfg: _Config):
     u = seg["controls"]
     sched = Controls(*(jnp.repeat(u[:, i], k) for i in range(len(CONTROL_CHANNELS))))
     _, traj = rollout(ac, s0, sched, seg["dt"] / k, L * k, integrator=cfg.integrator, record_every=k,
-                      atmosphere=atmosphere)
+                      atmosphere=atmosphere, loads_kernel="vectorised")
     pts = jax.tree_util.tree_map(lambda a, b: jnp.concatenate([a[None], b[: L - 1]]), s0, traj)
     ctl = Controls(*(u[:, i] for i in range(len(CONTROL_CHANNELS))))
     pred = jax.vmap(lambda s, c: measure(ac, s.replace(status=None), c, cfg.channels, atmosphere=atmosphere))(
@@ -694,7 +707,10 @@ def fit(aircraft: Aircraft, records: FlightRecord | Sequence[FlightRecord], free
       bounds: kind -> (lower, upper) natural units (default ``DEFAULT_BOUNDS``).
       segment_length: samples per shooting segment (static).
       substeps: simulator steps per sample interval; integrator: "euler"
-        (default; "semi_implicit" also works; "rk4" compiles very slowly on CPU).
+        (default), "semi_implicit" or "rk4" (the synthetic case of
+        tests/test_fit.py: Euler 9.8 s cold / 2.2 s warm, RK4 16 s / 5.4 s;
+        the rollouts use the element-vectorised loads kernel, which compiles
+        in a third of the unrolled kernel's time: docs/gradients.md).
       adam_steps, adam_lr: first phase (optax.adam on normalised variables).
       finisher: "lm" (Levenberg-Marquardt), "lbfgs" (optax.lbfgs) or "none";
         finish_steps: its iteration limit; tol: relative cost decrease to stop.
@@ -707,9 +723,10 @@ def fit(aircraft: Aircraft, records: FlightRecord | Sequence[FlightRecord], free
         channels at segment starts (e.g. {"altitude": 500.0}).
       jacobian: "central" (default: central differences of the batched, compiled
         simulator, step ``FD_STEP`` in normalised units) or "forward"
-        (``jax.jacfwd`` through the rollout: exact, but on XLA:CPU it compiled
-        about 6x slower and ran about 3x slower; see benchmarks/fit_throughput.py,
-        which checks that the two agree).
+        (``jax.jacfwd`` through the rollout: exact; on the synthetic case
+        15 s cold / 1.8 s warm against central differences' 9.8 s / 2.2 s, so
+        faster once compiled; benchmarks/fit_throughput.py checks that the two
+        agree).
       progress: tqdm progress bar (default: on when the fit has > 50 iterations).
     Returns:
       a ``FitResult``.

@@ -33,7 +33,8 @@ def aircraft_geometry(aircraft) -> dict:
 
     Returns:
       {"name", "mass" [kg], "span" [m] (overall, drawn), "length" [m], "elements": [ {"name",
-      "kind" ("panel" | "box" | "body"), "r" (3,) [m], "incidence" [rad], "dihedral" [rad],
+      "kind" ("panel": lifting; "box": drag-only appendage; "body": the
+      heaviest non-lifting element, e.g. the fuselage, mass-only or drag-only), "r" (3,) [m], "incidence" [rad], "dihedral" [rad],
       "span", "chord" [m] (panel), "size" (3,) [m] (box / body: length x, width y, height z),
       "deflection_mix" (4,), "incidence_mix" (4,) [rad] per control in ``CONTROL_AXES``,
       "stall_warning" (bool)} ], "control_axes", "drawn_deflection_deg", "hinge_fraction"}
@@ -49,6 +50,7 @@ def aircraft_geometry(aircraft) -> dict:
     cl = np.asarray(aircraft.tables.cl, np.float64)
     cd = np.asarray(aircraft.tables.cd, np.float64)
     stall = np.asarray(aircraft.stall_check) > 0.5
+    mass = np.asarray(aircraft.element_mass, np.float64)
     names = list(aircraft.element_names) or [f"element {i}" for i in range(r.shape[0])]
     elements = []
     for i in range(r.shape[0]):
@@ -57,7 +59,7 @@ def aircraft_geometry(aircraft) -> dict:
         a = max(float(area[i]), 0.0)
         if np.any(np.abs(cl[i]) > 0) and a > 0:
             e.update(kind="panel", span=math.sqrt(a * PANEL_ASPECT), chord=math.sqrt(a / PANEL_ASPECT))
-        elif np.any(cd[i] > 0) and a > 0:
+        elif np.any(cd[i] > 0) and a > 0 and mass[i] < mass.max():  # a drag-only appendage (gear, pod)
             side = math.sqrt(a)
             e.update(kind="box", size=[side, side, side])
         else:
