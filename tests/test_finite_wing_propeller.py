@@ -355,3 +355,11 @@ def test_finite_wings_cut_the_energy_a_vertical_gust_adds(x64):
     calm, gust_finite, gust_sections = gained(finite, 0.0), gained(finite, 3.0), gained(sections, 3.0)
     assert abs(calm) < 0.05
     assert 0.0 < gust_finite < 0.8 * gust_sections
+
+
+def test_default_plane_trims_at_55_m_s_with_a_plausible_throttle(x64):
+    """Issue 13's sizing: level trim at 55 m/s, 1000 m needs 20-60 % throttle (the plane before it,
+    with section coefficients and 3000 lbf of thrust, needed 1.4 %)."""
+    default = jf.trim(jf.bourg(), 55.0, 1000.0)
+    assert bool(default.converged)
+    assert 0.2 <= float(default.controls.throttle) <= 0.6

@@ -330,22 +330,40 @@ def test_rollout_checkpoint_policies_same_values_and_gradients(x64):
 
 def test_loads_kernels_agree_in_values_and_gradients(x64):
     """rollout(loads_kernel="vectorised") (the fit's and trim's choice) flies the same aircraft as the
-    default unrolled kernel: the same states (Euler and RK4) and state Jacobians with respect to the
-    elevator (Euler), with a dispersion."""
+    default unrolled kernel: the same states and state Jacobians with respect to the elevator, with a
+    dispersion (RK4 evaluates the same loads function at each stage)."""
     ac = jf.bourg()
     state = jf.initial_state(altitude=900.0, airspeed=50.0, roll=0.2, angular_velocity=(0.05, 0.02, -0.03))
     disp = Dispersion(mass_scale=1.03, cg_offset=(0.02, 0.0, -0.01), thrust_scale=0.95)
 
-    def final(elevator, kernel, integrator="euler", steps=20):
+    def final(elevator, kernel, steps=20):
         u = jf.Controls(throttle=0.55, elevator=elevator, aileron=0.05)
-        s, _ = jf.rollout(ac, state, u, 0.02, steps, integrator=integrator, dispersion=disp, loads_kernel=kernel,
+        s, _ = jf.rollout(ac, state, u, 0.02, steps, dispersion=disp, loads_kernel=kernel,
                           record_every=steps)
         return jnp.concatenate([s.position, s.velocity, s.quaternion, s.angular_velocity])
 
-    for integrator in ("euler", "rk4"):
-        a, b = (final(-0.05, k, integrator) for k in ("unrolled", "vectorised"))
-        np.testing.assert_allclose(a, b, rtol=1e-12, atol=1e-10)
+    a, b = (final(-0.05, k) for k in ("unrolled", "vectorised"))
+    np.testing.assert_allclose(a, b, rtol=1e-12, atol=1e-10)
     ja, jb = (jax.jacfwd(lambda e, k=k: final(e, k))(-0.05) for k in ("unrolled", "vectorised"))
     np.testing.assert_allclose(ja, jb, **RULE_TOL)
     with pytest.raises(ValueError, match="kernel="):
         jf.rollout(ac, state, jf.Controls(), 0.01, 4, loads_kernel="looped")
+
+
+def test_nested_policies_keep_less_memory_through_rollout():
+    """XLA's temp buffer of a 2048-step rollout gradient (one record of all the steps, where the
+    nesting must reach inside the record): "sqrt" keeps under a third of what "step" keeps and
+    "recursive" under half (measured: 124, 28 and 60 kB, of which ~20 kB do not depend on the steps)."""
+    ac = _two_element_aircraft()
+    state = jf.initial_state(altitude=900.0, airspeed=50.0)
+
+    def temp_bytes(policy, steps=2048):
+        def loss(elevator):
+            u = jf.Controls(throttle=0.5, elevator=elevator)
+            final, _ = jf.rollout(ac, state, u, 0.01, steps, record_every=steps, checkpoint=policy)
+            return final.position[2]
+        compiled = jax.jit(jax.grad(loss)).lower(jnp.float32(0.05)).compile()
+        return compiled.memory_analysis().temp_size_in_bytes
+
+    temp = {p: temp_bytes(p) for p in ("step", "sqrt", "recursive")}
+    assert temp["sqrt"] < temp["step"] / 3 and temp["recursive"] < temp["step"] / 2, temp

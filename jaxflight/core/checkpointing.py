@@ -32,6 +32,10 @@ Forward evaluation (no gradient) and forward-mode derivatives (``jvp``,
 ``jacfwd``) are unaffected by the policy: ``jax.checkpoint`` changes only
 what reverse mode saves.
 
+Measured (docs/gradients.md, 1000 Euler steps): ``"sqrt"`` and ``"recursive"``
+keep 6 and 4 kB per aircraft against ``"step"``'s 59 kB, at 6x and 20x its
+time on XLA:CPU.
+
 Why ``"step"`` is the default: on XLA:CPU the saved residuals cost more to
 write and read back than the step costs to recompute (measured in
 docs/gradients.md), so per-step recomputation is both the smaller and the
@@ -164,8 +168,8 @@ def _nested(f, init, xs, n: int, levels: int, segment: int | None):
     """
     sizes = level_sizes(n, levels, segment)
     total = math.prod(sizes)
-    if len(sizes) == 1:
-        return jax.lax.scan(remat_step(f), init, xs, length=n)
+    if len(sizes) == 1:  # saving no names here either: ``f`` may hold nested loops of its own
+        return jax.lax.scan(jax.checkpoint(f, prevent_cse=False), init, xs, length=n)
     x0 = jax.tree_util.tree_map(lambda x: x[0], xs)
     _, y_shape = jax.eval_shape(f, init, x0)
     pad = lambda x: jnp.concatenate([x, jnp.zeros((total - n,) + x.shape[1:], x.dtype)]) if total > n else x

@@ -363,7 +363,9 @@ def fly(flight: Flight, carry: Carry, steps: int, *, record_every: int = 1, reco
         return new, (None if record is None else record(new), kept)
 
     # the records' loop: plain (each record's steps are checkpointed one by one), or nested
-    outer = policy if nested else "none"
+    # (a one-level "nesting" of the records, e.g. "recursive" over one record, would checkpoint
+    # the whole record per step's policy and keep every step's body loads: leave that loop plain)
+    outer = policy if nested and policy.levels > 1 else "none"
     carry, (records, kept) = checkpointing.scan(one_record, carry, jnp.arange(n_records, dtype=jnp.int32),
                                                 checkpoint=outer)
     return carry, records, kept

@@ -378,14 +378,18 @@ def _sum_abstract(*avals, axis):
     return [jax.core.ShapedArray(shape, a.dtype) for a in avals]
 
 
-def _sum_jvp(primals, tangents, *, axis):
-    live = [i for i, t in enumerate(tangents) if type(t) is not ad.Zero]
-    out = _sum_p.bind(*primals, axis=axis)
-    t_out = [ad.Zero(jax.core.ShapedArray(o.shape, o.dtype)) for o in out]
-    if live:
-        for i, t in zip(live, _sum_p.bind(*(tangents[i] for i in live), axis=axis)):
-            t_out[i] = t
-    return out, t_out
+def _linear_jvp(primitive):
+    """The JVP rule of a linear, elementwise-in-its-operands ``primitive`` (multiple results):
+    the primitive itself on the operands whose tangent is not a symbolic zero, in one bind."""
+    def jvp(primals, tangents, **params):
+        live = [i for i, t in enumerate(tangents) if type(t) is not ad.Zero]
+        out = primitive.bind(*primals, **params)
+        t_out = [ad.Zero(jax.core.ShapedArray(o.shape, o.dtype)) for o in out]
+        if live:
+            for i, t in zip(live, primitive.bind(*(tangents[i] for i in live), **params)):
+                t_out[i] = t
+        return out, t_out
+    return jvp
 
 
 def _sum_transpose(cts, *args, axis):
@@ -410,7 +414,7 @@ _sum_p.multiple_results = True
 _sum_p.def_impl(_sum_impl)
 _sum_p.def_abstract_eval(_sum_abstract)
 mlir.register_lowering(_sum_p, mlir.lower_fun(_sum_impl, multiple_results=True))
-ad.primitive_jvps[_sum_p] = _sum_jvp
+ad.primitive_jvps[_sum_p] = _linear_jvp(_sum_p)
 ad.primitive_transposes[_sum_p] = _sum_transpose
 batching.primitive_batchers[_sum_p] = _sum_batch
 
@@ -429,16 +433,6 @@ def spread(size: int, *values):
 
 def _spread_impl(*values, size):
     return [jnp.broadcast_to(v, (size,) + v.shape) for v in values]
-
-
-def _spread_jvp(primals, tangents, *, size):
-    live = [i for i, t in enumerate(tangents) if type(t) is not ad.Zero]
-    out = _spread_p.bind(*primals, size=size)
-    t_out = [ad.Zero(jax.core.ShapedArray(o.shape, o.dtype)) for o in out]
-    if live:
-        for i, t in zip(live, _spread_p.bind(*(tangents[i] for i in live), size=size)):
-            t_out[i] = t
-    return out, t_out
 
 
 def _spread_transpose(cts, *args, size):
@@ -460,7 +454,7 @@ _spread_p.multiple_results = True
 _spread_p.def_impl(_spread_impl)
 _spread_p.def_abstract_eval(lambda *avals, size: [jax.core.ShapedArray((size,) + a.shape, a.dtype) for a in avals])
 mlir.register_lowering(_spread_p, mlir.lower_fun(_spread_impl, multiple_results=True))
-ad.primitive_jvps[_spread_p] = _spread_jvp
+ad.primitive_jvps[_spread_p] = _linear_jvp(_spread_p)
 ad.primitive_transposes[_spread_p] = _spread_transpose
 batching.primitive_batchers[_spread_p] = _spread_batch
 
