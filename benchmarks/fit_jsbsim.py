@@ -46,8 +46,11 @@ try:
 except ImportError:  # pragma: no cover
     sys.exit("this benchmark needs JSBSim: pip install jsbsim")
 
-import jaxflight as jf
-from jaxflight.identification import fitting as ft
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+from benchmarks import jsbsim_c172x as J  # noqa: E402
+
+import jaxflight as jf  # noqa: E402
+from jaxflight.identification import fitting as ft  # noqa: E402
 from jaxflight.identification import manoeuvres as mn
 from jaxflight.identification import records as rc
 from jaxflight.io.aircraft_file import FT, aircraft_from_dict
@@ -65,10 +68,7 @@ LBS_TO_N, SLUG = 4.4482216152605, 14.593902937206364
 
 
 def _trimmed():
-    fdm = jsbsim.FGFDMExec(None)
-    fdm.set_debug_level(0)
-    if not fdm.load_model("c172x"):
-        sys.exit("JSBSim could not load c172x")
+    fdm = J.new_fdm("c172x")  # its output file goes to a scratch directory, not the working one
     fdm["ic/h-sl-ft"] = 3000.0
     fdm["ic/vc-kts"] = 90.0
     fdm["ic/psi-true-deg"] = 0.0
