@@ -309,6 +309,31 @@ def test_input_signals():
     assert math.isclose(np.sum(s) * 0.1, 0.3, abs_tol=0.11)  # 3 - 2 + 1 - 1 units
 
 
+#: noise of the "noise-free" records below (a FlightRecord states a positive noise per channel)
+TINY_NOISE = 1e-9
+#: how closely the fit's simulated outputs reproduce the measurement model on noise-free
+#: records from the same aircraft (float64 rounding through 8 s of flight)
+PREDICTION_TOL = 1e-7
+
+
+def test_fit_predictions_are_the_measurement_model(synthetic):
+    """The fit's own simulation of a record (its accelerometers read each sample's first step's
+    loads, kept from the rollout) reproduces ``records.simulate_record`` (``measure`` computing
+    the loads itself) on noise-free records of the nominal aircraft, started from the measured
+    segment states."""
+    ac, _, _, _ = synthetic
+    with jax.enable_x64(True):
+        trim = jf.trim(ac, 45.0, 1000.0)
+        ms = mn.identification_set(trim, duration=4.0, dt=0.05)[:2]
+        recs = [rc.simulate_record(ac, m.state, m.controls, m.dt, channels=CHANNELS, substeps=2, integrator="euler",
+                                   noise={c: TINY_NOISE for c in CHANNELS}, name=m.name) for m in ms]
+        res = ft.fit(ac, recs, free="mass", adam_steps=0, state_steps=0, finisher="none", progress=False)
+    for rec, pred in zip(recs, res.predictions):
+        for c in CHANNELS:
+            scale = max(1.0, float(np.max(np.abs(rec.outputs[c]))))
+            np.testing.assert_allclose(pred[c], rec.outputs[c], rtol=0, atol=PREDICTION_TOL * scale, err_msg=c)
+
+
 def test_trim_and_manoeuvre(synthetic):
     _, truth, _, _ = synthetic
     with jax.enable_x64(True):

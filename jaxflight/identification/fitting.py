@@ -82,7 +82,8 @@ from jaxflight.identification.records import (
     measure,
     validate_record,
 )
-from jaxflight.core.stepping import rollout
+from jaxflight.core.dynamics import unflatten_state
+from jaxflight.core.stepping import Flight, ScheduledControls, fly, start
 from jaxflight.core.state import Controls, State, euler_from_quaternion, quaternion_from_euler
 
 FREE_KINDS = ("cl_scale", "cd_scale", "cl_offset", "cd_offset", "cl_table", "cd_table", "incidence",
@@ -469,6 +470,11 @@ class _Config:
     n_params: int
     jacobian: str = "forward"
 
+    @property
+    def needs_force(self) -> bool:
+        """The accelerometer channels are fitted (they read the loads)."""
+        return bool({"ax", "ay", "az"} & set(self.channels))
+
 
 def _segments(records: Sequence[FlightRecord], channels: tuple, seg_len: int, defaults: Mapping):
     ctrl, meas, weight, dt, nxt, cmask, zref, where = [], [], [], [], [], [], [], []
@@ -511,12 +517,18 @@ def _segment_predict(x_ac, zn, seg, nominal, atmosphere, pdata, cfg: _Config):
     L, k = cfg.segment_length, cfg.substeps
     u = seg["controls"]
     sched = Controls(*(jnp.repeat(u[:, i], k) for i in range(len(CONTROL_CHANNELS))))
-    _, traj = rollout(ac, s0, sched, seg["dt"] / k, L * k, integrator=cfg.integrator, record_every=k,
-                      atmosphere=atmosphere, loads_kernel="vectorised")
+    flight = Flight(aircraft=ac, controller=ScheduledControls(sched), atmosphere=atmosphere, dt=seg["dt"] / k,
+                    integrator=cfg.integrator, loads_kernel="vectorised")
+    # The accelerometers read the force of each sample's first step (its loads at the sample's
+    # state and controls), kept from the rollout rather than computed a second time.
+    _, traj, force = fly(flight, start(flight, s0), L * k, record_every=k,
+                         record=lambda c: unflatten_state(c.y, c.status),
+                         keep=lambda c, out: out.diagnostics.force_body if cfg.needs_force else None)
     pts = jax.tree_util.tree_map(lambda a, b: jnp.concatenate([a[None], b[: L - 1]]), s0, traj)
     ctl = Controls(*(u[:, i] for i in range(len(CONTROL_CHANNELS))))
-    pred = jax.vmap(lambda s, c: measure(ac, s.replace(status=None), c, cfg.channels, atmosphere=atmosphere))(
-        pts, ctl)
+    force = None if force is None else tuple(f[:, 0] for f in force)  # (L,) each: sample j's first step
+    pred = jax.vmap(lambda s, c, f: measure(ac, s.replace(status=None), c, cfg.channels, atmosphere=atmosphere,
+                                            force_body=f))(pts, ctl, force)
     end = jax.tree_util.tree_map(lambda a: a[L - 1], traj)
     return pred, z_from_state(end)
 
@@ -525,7 +537,6 @@ def _wrap(d, mask):
     return jnp.where(mask, jnp.arctan2(jnp.sin(d), jnp.cos(d)), d)
 
 
-@lazy_jit
 def _solve(a, g, lam, free_mask):
     """LM step: (A + lam * diag(A)) dx = -g over the free variables (others held: dx = 0)."""
     d = jnp.maximum(jnp.diagonal(a), 1e-9 * jnp.max(jnp.diagonal(a)) + 1e-12)
@@ -534,17 +545,27 @@ def _solve(a, g, lam, free_mask):
     return -jnp.linalg.solve(a_red, g * m)
 
 
-def _projected_step(a, g, lam, x, lo, hi):
-    """An LM step inside the box [lo, hi]: variables at a bound that the step would push
-    outward are held (active set), and the step is re-solved for the rest."""
-    free = jnp.ones_like(x, dtype=bool)
-    for _ in range(5):
+#: active-set passes of the box-constrained LM step (each holds the variables a step pushes out of the box)
+_ACTIVE_SET_PASSES = 5
+
+
+@lazy_jit
+def _lm_trial(a, g, lam, x, lo, hi):
+    """One trial point of a box-constrained LM step: clip(x + dx, lo, hi) and dx.
+
+    Variables at a bound that the step would push outward are held (active set)
+    and the step is re-solved for the rest, up to ``_ACTIVE_SET_PASSES`` times;
+    once no variable is pushed out the passes repeat the same solve. One compiled
+    program for the whole step (eager small operations each cost a compile).
+    """
+    def one_pass(free, _):
         dx = _solve(a, g, lam, free)
         push = ((x <= lo) & (dx < 0)) | ((x >= hi) & (dx > 0))
-        if not bool(jnp.any(push & free)):
-            break
-        free = free & ~push
-    return dx
+        return free & ~push, dx
+
+    _, dxs = jax.lax.scan(one_pass, jnp.ones_like(x, dtype=bool), None, length=_ACTIVE_SET_PASSES)
+    dx = dxs[-1]
+    return jnp.clip(x + dx, lo, hi), dx
 
 
 def _normal_equations_impl(x, data, pdata, nominal, atmosphere, cont_scale, freeze_ac, cfg: _Config):
@@ -562,25 +583,30 @@ def _normal_equations_impl(x, data, pdata, nominal, atmosphere, cont_scale, free
     def f(xa, z, s):
         return _segment_predict(xa, z, s, nominal, atmosphere, pdata, cfg)
 
-    def with_jac(xa, z, s):
-        if cfg.jacobian == "forward":
-            out = f(xa, z, s)
-            jac = jax.jacfwd(f, argnums=(0, 1))(xa, z, s)
-            return out, jac
-        # central differences of the batched simulator, step FD_STEP in normalised units
+    if cfg.jacobian == "forward":
+        def with_jac(xa, z, s):
+            return f(xa, z, s), jax.jacfwd(f, argnums=(0, 1))(xa, z, s)
+
+        (pred, zend), ((jp_a, jp_z), (je_a, je_z)) = jax.vmap(with_jac, in_axes=(None, 0, 0))(x_ac, zn, seg)
+    else:
+        # central differences of the batched simulator, step FD_STEP in normalised units: the
+        # S segments times (1 + 2 n) perturbations flown as one batch (one vmap: half the
+        # tracing of a vmap inside a vmap)
         n = P + 10
         steps = jnp.concatenate([jnp.zeros((1, n)), FD_STEP * jnp.eye(n), -FD_STEP * jnp.eye(n)])
-        outs = jax.vmap(lambda d: f(xa + d[:P], z + d[P:], s))(steps)
+        lanes = steps.shape[0]
+        xa_l = jnp.broadcast_to(x_ac + steps[:, :P], (S, lanes, P)).reshape(S * lanes, P)
+        z_l = (zn[:, None, :] + steps[None, :, P:]).reshape(S * lanes, 10)
+        seg_l = jax.tree_util.tree_map(lambda a: jnp.repeat(a, lanes, axis=0), seg)
+        outs = jax.vmap(f)(xa_l, z_l, seg_l)
+        outs = jax.tree_util.tree_map(lambda o: o.reshape((S, lanes) + o.shape[1:]), outs)
 
         def split(o):
-            j = (o[1:n + 1] - o[n + 1:]) / (2.0 * FD_STEP)  # (n, ...)
-            j = jnp.moveaxis(j, 0, -1)
-            return o[0], (j[..., :P], j[..., P:])
+            j = (o[:, 1:n + 1] - o[:, n + 1:]) / (2.0 * FD_STEP)  # (S, n, ...)
+            j = jnp.moveaxis(j, 1, -1)
+            return o[:, 0], j[..., :P], j[..., P:]
 
-        (p0, (jpa, jpz)), (e0, (jea, jez)) = split(outs[0]), split(outs[1])
-        return (p0, e0), ((jpa, jpz), (jea, jez))
-
-    (pred, zend), ((jp_a, jp_z), (je_a, je_z)) = jax.vmap(with_jac, in_axes=(None, 0, 0))(x_ac, zn, seg)
+        (pred, jp_a, jp_z), (zend, je_a, je_z) = split(outs[0]), split(outs[1])
     ang = jnp.asarray([c in ANGLE_CHANNELS for c in cfg.channels])
     w = data["weight"]  # (S, L, C)
     r_m = _wrap(pred - data["meas"], ang) * w
@@ -810,7 +836,8 @@ def fit(aircraft: Aircraft, records: FlightRecord | Sequence[FlightRecord], free
         cov = cov_full[:P, :P] * np.outer(scale_v, scale_v)
         if covariance_scale == "residual":
             cov = cov * (chi2 / dof)
-        values_v = nominal_v + scale_v * np.asarray(x[:P])
+        x_np = np.asarray(x)
+        values_v = nominal_v + scale_v * x_np[:P]
         values = {k: jnp.asarray(values_v[a_:b_]) for k, a_, b_ in kinds}
         fitted = _apply_params(ac64, values, pdata["basis"], ballast)
         labels = tuple(lbl for b in blocks for lbl in b.labels)
@@ -831,7 +858,7 @@ def fit(aircraft: Aircraft, records: FlightRecord | Sequence[FlightRecord], free
                     d = np.arctan2(np.sin(d), np.cos(d))
                 sq[c] += float(np.sum(d * d))
                 cnt[c] += d.size
-        zfit = np.asarray(data_np["zref"] + STATE_SCALE * np.asarray(x[P:]).reshape(S, 10))
+        zfit = np.asarray(data_np["zref"] + STATE_SCALE * x_np[P:].reshape(S, 10))
     fitted_out = jax.tree_util.tree_map(lambda v: jnp.asarray(v, out_dtype), fitted)
     std = np.sqrt(np.maximum(np.diag(cov), 0.0))
     msg = (f"{'converged' if converged else 'stopped'} after {len(history)} iterations; "
@@ -887,8 +914,7 @@ def _lm(evaluate, x, lo, hi, steps, tol, history, phases, name, bar, freeze=Fals
     for _ in range(steps):
         accepted = False
         for _ in range(10):
-            dx = _projected_step(ev["a"], ev["g"], lam, x, lo, hi)
-            x_new = jnp.clip(x + dx, lo, hi)
+            x_new, dx = _lm_trial(ev["a"], ev["g"], lam, x, lo, hi)
             ev_new = evaluate(x_new, freeze=freeze)
             cost_new = float(ev_new["cost"])
             if np.isfinite(cost_new) and cost_new < cost:
@@ -917,11 +943,55 @@ def _lm(evaluate, x, lo, hi, steps, tol, history, phases, name, bar, freeze=Fals
     return x, converged
 
 
-def _adam(evaluate, x, lo, hi, steps, lr, cont_factor, history, phases, bar):
+@lazy_jit
+def _adam_init(x):
     import optax
 
-    opt = optax.adam(lr)
-    state = opt.init(x)
+    return optax.adam(1.0).init(x)  # Adam's moments do not depend on the learning rate
+
+
+@lazy_jit
+def _adam_update(g, state, x, lo, hi, lr):
+    """One projected Adam step on the cost, whose gradient is 2 g (g = J^T r)."""
+    import optax
+
+    updates, state = optax.adam(lr).update(2.0 * g, state, x)
+    return jnp.clip(optax.apply_updates(x, updates), lo, hi), state
+
+
+@lazy_jit
+def _lbfgs_direction(g, state, x):
+    """L-BFGS direction for the cost's gradient 2 g, its slope, and the new memory.
+
+    A direction that is not a descent direction is replaced by the gradient (memory reset).
+    """
+    import optax
+
+    opt = optax.scale_by_lbfgs()
+    grad = 2.0 * g
+    direction, new_state = opt.update(grad, state, x)
+    slope = jnp.vdot(grad, direction)
+    descent = slope > 0
+    reset = opt.init(x)
+    direction = jnp.where(descent, direction, grad)
+    new_state = jax.tree_util.tree_map(lambda a, b: jnp.where(descent, a, b), new_state, reset)
+    return direction, jnp.where(descent, slope, jnp.vdot(grad, grad)), new_state
+
+
+@lazy_jit
+def _lbfgs_init(x):
+    import optax
+
+    return optax.scale_by_lbfgs().init(x)
+
+
+@lazy_jit
+def _line_point(x, direction, t, lo, hi):
+    return jnp.clip(x - t * direction, lo, hi)
+
+
+def _adam(evaluate, x, lo, hi, steps, lr, cont_factor, history, phases, bar):
+    state = _adam_init(x)
     best_x, best = x, np.inf
     for _ in range(steps):
         ev = evaluate(x, cont_scale=cont_factor)
@@ -931,9 +1001,7 @@ def _adam(evaluate, x, lo, hi, steps, lr, cont_factor, history, phases, bar):
             break
         if cost < best:
             best, best_x = cost, x
-        grad = 2.0 * ev["g"]
-        updates, state = opt.update(grad, state, x)
-        x = jnp.clip(optax.apply_updates(x, updates), lo, hi)
+        x, state = _adam_update(ev["g"], state, x, lo, hi, lr)
         history.append(cost)
         phases.append("adam")
         _tick(bar, cost, "adam")
@@ -947,22 +1015,16 @@ def _lbfgs(evaluate, x, lo, hi, steps, tol, history, phases, bar):
     (``optax.lbfgs``'s own zoom line search would trace the whole cost into a
     ``lax.while_loop`` and compile it a second time.)
     """
-    import optax
-
-    opt = optax.scale_by_lbfgs()
-    state = opt.init(x)
+    state = _lbfgs_init(x)
     ev = evaluate(x)
-    cost, grad = float(ev["cost"]), 2.0 * ev["g"]
+    cost, g = float(ev["cost"]), ev["g"]
     converged = False
     for _ in range(steps):
-        direction, state = opt.update(grad, state, x)
-        slope = float(jnp.vdot(grad, direction))
-        if not slope > 0:  # not a descent direction: restart from the gradient
-            state = opt.init(x)
-            direction, slope = grad, float(jnp.vdot(grad, grad))
+        direction, slope, state = _lbfgs_direction(g, state, x)
+        slope = float(slope)
         t, accepted = 1.0, False
         for _ in range(20):
-            x_new = jnp.clip(x - t * direction, lo, hi)
+            x_new = _line_point(x, direction, t, lo, hi)
             ev_new = evaluate(x_new)
             cost_new = float(ev_new["cost"])
             if np.isfinite(cost_new) and cost_new <= cost - 1e-4 * t * slope:
@@ -973,7 +1035,7 @@ def _lbfgs(evaluate, x, lo, hi, steps, tol, history, phases, bar):
             converged = True
             break
         rel = (cost - cost_new) / max(cost, 1e-300)
-        x, cost, grad = x_new, cost_new, 2.0 * ev_new["g"]
+        x, cost, g = x_new, cost_new, ev_new["g"]
         history.append(cost)
         phases.append("lbfgs")
         _tick(bar, cost, "lbfgs")

@@ -370,7 +370,8 @@ def wrap_angle(x):
     return jnp.arctan2(jnp.sin(x), jnp.cos(x))
 
 
-def measure(aircraft, state, controls, channels: Iterable[str], *, atmosphere=None, wind=None):
+def measure(aircraft, state, controls, channels: Iterable[str], *, atmosphere=None, wind=None,
+            loads_kernel: str = "unrolled", force_body=None):
     """The output channels of one aircraft in one state (what its sensors would read, noise-free).
 
     Args:
@@ -379,6 +380,10 @@ def measure(aircraft, state, controls, channels: Iterable[str], *, atmosphere=No
       controls: the ``Controls`` applied at this instant (accelerations depend on them).
       channels: names from ``OUTPUT_CHANNELS``.
       atmosphere, wind: as for ``jaxflight.loads`` (airspeed, alpha and beta are relative to ``wind``).
+      loads_kernel: the element-loads kernel for the accelerations (``jaxflight.loads``).
+      force_body: the aerodynamic + thrust force in this state, body frame (x forward,
+        y port, z up), 3-tuple or (3,) [N], when the caller has it already (a step's
+        ``Diagnostics.force_body``); None computes it (``jaxflight.loads``).
     Returns:
       (C,) array of the channels, in their units (see the module doc).
     """
@@ -399,8 +404,10 @@ def measure(aircraft, state, controls, channels: Iterable[str], *, atmosphere=No
     if need & {"roll", "pitch", "heading"}:
         values["roll"], values["pitch"], values["heading"] = euler_from_quaternion(state.quaternion)
     if need & {"ax", "ay", "az"}:
-        ld = loads(aircraft, state, controls, atmosphere=atmosphere, wind=wind)
-        f = ld.force_body / aircraft.mass
+        if force_body is None:
+            force_body = loads(aircraft, state, controls, atmosphere=atmosphere, wind=wind,
+                               loads_kernel=loads_kernel).force_body
+        f = jnp.stack([jnp.asarray(x) for x in force_body]) / aircraft.mass
         values["ax"], values["ay"], values["az"] = f[0], -f[1], -f[2]
     values["airspeed"] = speed
     values["altitude"] = state.position[2]
