@@ -478,12 +478,11 @@ def _summed_element_loads_jvp(primals, tangents):
     has = lambda tree: any(not _is_zero(t) for t in jax.tree_util.tree_leaves(tree, is_leaf=_is_zero))
     if has(t_params):
         return _generic_jvp(primals, tangents)
-    active = tuple(has(t) for t in condition_t)
-    if not any(active):
+    if not has(condition_t):
         out = summed_element_loads(*primals)
         zeros = jax.tree_util.tree_map(jnp.zeros_like, out)
         return out, (tuple(_instantiate(t, f) for t, f in zip(t_f0, out[0])), *zeros[1:])
-    return _condition_jvp(params, (v_air, omega, surfaces, density), force0, condition_t, t_f0, active)
+    return _condition_jvp(params, (v_air, omega, surfaces, density), force0, condition_t, t_f0)
 
 
 def _generic_jvp(primals, tangents):
@@ -527,41 +526,77 @@ def _vectorisable_tangent(params: ElementParams, t_params: ElementParams) -> Ele
     return t_params.replace(**{f: stack(f, getattr(params, f), getattr(t_params, f)) for f in _DISPERSION_FIELDS})
 
 
-def _local_jacobian(el: ElementParams, condition, active):
-    """One element: its force and angle, and their derivatives along each active local direction.
+def _local_jacobian(el: ElementParams, condition):
+    """One element: its force and angle, and their derivatives along each local direction.
 
-    ``active`` (static): which of (v_air, omega, surfaces, density) carry a
-    tangent. Local directions: the three components of the element's air
-    velocity (if v_air or omega is active), its control rotation and flap
-    deflection (surfaces), the density. Each is one ``jax.jvp`` of
-    ``element_aero`` with only that input varied, so only the operations that
-    depend on it are differentiated (XLA shares the value between them).
+    Local directions: the three components of the element's air velocity,
+    its control rotation ``turn`` and flap deflection, the density. The
+    velocity components and the deflection each take one ``jax.jvp`` of
+    ``element_aero`` with only that input varied (only the operations that
+    depend on it are differentiated; XLA shares the value between them). The
+    other two follow from identities of the element model, exact for any flow:
+
+    * the force is linear in the density and the angle does not depend on it:
+      f = rho f1 with f1 the force at unit density, so df/drho = f1;
+    * a control rotation turns the element's normal and chord about
+      a = n0 x c0 (n' = c, c' = -n: a rotation, since n0 and c0 are
+      orthonormal, ``Aircraft.element_axes``), and the element model is
+      rotation-equivariant (it reads the flow through v.n, v.c and |v|, and
+      builds the force from n and v): f(v, R n, R c) = R f(R^T v, n, c).
+      Differentiating at R = I: df/dturn = a x f - J_v (a x v) and
+      dalpha/dturn = -grad_v alpha . (a x v).
 
     Returns (f 3-tuple, alpha, stall, columns): columns is a list of
-    (df 3-tuple, dalpha) in the order v_x, v_y, v_z, turn, deflection, density
-    (the inactive ones left out).
+    (df 3-tuple, dalpha) in the order v_x, v_y, v_z, turn, deflection, density.
     """
     v_air, omega, surfaces, density = condition
     v, turn, deflection = element_kinematics(el, v_air, omega, surfaces)
-    inputs = [*v, turn, deflection, density]
+    dtype = jnp.result_type(*v, turn, density)
+    unit = jnp.ones((), dtype)
+    inputs = [*v, jnp.asarray(turn, dtype), jnp.asarray(deflection, dtype)]
 
-    def aero(*x):
-        f, alpha, _ = element_aero(el, tuple(x[:3]), x[3], x[4], x[5])
+    def at_unit_density(k, x):
+        f, alpha, _ = element_aero(el, *_with(inputs, k, x), unit)
         return f, alpha
 
-    f, alpha, stall = element_aero(el, tuple(inputs[:3]), inputs[3], inputs[4], inputs[5])
-    wanted = [active[0] or active[1]] * 3 + [active[2]] * 2 + [active[3]]
-    columns = []
-    for k, want in enumerate(wanted):
-        if want:
-            def along(x, k=k):
-                return aero(*inputs[:k], x, *inputs[k + 1:])
-            x = jnp.asarray(inputs[k], jnp.result_type(*f))
-            columns.append(jax.jvp(along, (x,), (jnp.ones_like(x),))[1])
-    return f, alpha, stall, columns
+    def column(k):  # d(f, alpha)/d inputs[k] at the actual density
+        df, d_alpha = jax.jvp(functools.partial(at_unit_density, k), (inputs[k],), (jnp.ones_like(inputs[k]),))[1]
+        return m.scale(density, df), d_alpha
+
+    f1, alpha, stall = element_aero(el, tuple(inputs[:3]), inputs[3], inputs[4], unit)
+    f = m.scale(density, f1)
+    dv = [column(k) for k in range(3)]
+    axis = m.cross(m.unstack(el.normal0), m.unstack(el.chord0))
+    w = m.cross(axis, v)  # the rate of the element's air velocity, in its own axes, as the element turns
+    d_turn = (tuple(a_f - sum(dv[k][0][i] * w[k] for k in range(3)) for i, a_f in enumerate(m.cross(axis, f))),
+              -sum(dv[k][1] * w[k] for k in range(3)))
+    return f, alpha, stall, [*dv, d_turn, column(4), (f1, jnp.zeros_like(alpha))]
 
 
-def _condition_jvp(params: ElementParams, condition, force0, condition_t, t_f0, active):
+def _with(inputs, k, x):
+    """(v 3-tuple, turn, deflection) from ``inputs`` with entry k replaced by x."""
+    x_all = [*inputs[:k], x, *inputs[k + 1:]]
+    return tuple(x_all[:3]), x_all[3], x_all[4]
+
+
+@jax.jit
+def _element_jacobians(params: ElementParams, condition):
+    """``_local_jacobian`` of every element ((E,) arrays; ``params`` from ``vectorisable``).
+
+    Jitted so that its jaxpr is traced once per shape and reused by every
+    trace of the rule: a scan's JVP traces its body twice (its fixed point on
+    which carries have tangents), and the rule's tracing is most of a gradient's.
+    """
+    return jax.vmap(_local_jacobian, in_axes=(_element_axes_in(params), None))(params, condition)
+
+
+@jax.jit
+def _unrolled_value(params: ElementParams, v_air, omega, surfaces, density, force0):
+    """``summed_element_loads``'s value by the unrolled kernel (jitted, as ``_element_jacobians``)."""
+    return summed_element_loads(params, v_air, omega, surfaces, density, force0)
+
+
+def _condition_jvp(params: ElementParams, condition, force0, condition_t, t_f0):
     """The JVP through each element's Jacobian with respect to its local flow (see ``summed_element_loads``).
 
     Per element e (all elements at once, (E,) arrays), the local tangents are
@@ -571,58 +606,42 @@ def _condition_jvp(params: ElementParams, condition, force0, condition_t, t_f0, 
     the force and moment tangents are their sums over the elements (one
     ``sum_along``). In reverse mode the transpose is as small: the
     cotangents of the E copies of the condition (``spread``) are summed in
-    one kernel.
+    one kernel. Every column is computed even where a condition input has no
+    tangent (a zero is instantiated): the rule then traces the same program
+    in every pass of a scan's fixed point (``_element_jacobians``' cache), and
+    an unused column costs little (the turn and density ones are identities).
     """
     num = params.area.shape[0]
     params = vectorisable(params)
-    local = functools.partial(_local_jacobian, active=active)
-    f, alpha, stall, columns = jax.vmap(local, in_axes=(_element_axes_in(params), None))(params, condition)
+    f, alpha, stall, columns = _element_jacobians(params, condition)
     dtype = jnp.result_type(*f)
     # every per-element value in one kernel (the Jacobian is read by the tangent below)
     flat = m.materialize(*[*f, alpha, stall.astype(dtype)] + [c for df, da in columns for c in (*df, da)])
     f, alpha, stall = flat[0:3], flat[3], flat[4]
-    columns = iter([(flat[5 + 4 * k:8 + 4 * k], flat[8 + 4 * k]) for k in range(len(columns))])
-    dv = [next(columns) for _ in range(3)] if active[0] or active[1] else None
-    dturn, ddefl = (next(columns), next(columns)) if active[2] else (None, None)
-    drho = next(columns) if active[3] else None
+    dv_x, dv_y, dv_z, dturn, ddefl, drho = [(flat[5 + 4 * k:8 + 4 * k], flat[8 + 4 * k]) for k in range(6)]
 
     # The value is the unrolled kernel's: the forward pass of a gradient runs at the speed of the
     # plain step (the vectorised value cost 31 against 7.5 us per step at N = 256). With the
     # vectorised kernel the value comes from the pieces computed here already.
     if params.kernel == "unrolled":
-        force, moment, alphas, stall_out = summed_element_loads(params, *condition, force0)
+        force, moment, alphas, stall_out = _unrolled_value(params, *condition, force0)
     else:
         r = element_arms(params)
         sums = sum_over_elements(*f, *m.cross(r, f))
         force, moment = tuple(f0 + s for f0, s in zip(force0, sums[:3])), sums[3:6]
         alphas, stall_out = [alpha[e] for e in range(num)], jnp.max(stall, axis=0)
 
-    # the tangent
+    # the tangent: v_air (3), omega (3), surfaces (4), density, copied to the E elements
     t_v, t_w, t_s, t_rho = condition_t
-    t_in = []  # the active tangents, in the order v_air (3), omega (3), surfaces (4), density
-    if active[0]:
-        t_in += [_instantiate(t, x) for t, x in zip(t_v, condition[0])]
-    if active[1]:
-        t_in += [_instantiate(t, x) for t, x in zip(t_w, condition[1])]
-    if active[2]:
-        t_in += [_instantiate(t, x) for t, x in zip(t_s, condition[2])]
-    if active[3]:
-        t_in.append(_instantiate(t_rho, condition[3]))
-    t_e = iter(m.spread(num, *t_in))  # (E,) copies
+    t_in = [_instantiate(t, x) for t, x in zip((*t_v, *t_w, *t_s, t_rho), (*condition[0], *condition[1],
+                                                                           *condition[2], condition[3]))]
+    t_e = m.spread(num, *t_in)
     r = element_arms(params)
-    local_t = []  # per element: tangents of (v_e (3), turn, deflection, density) that are active
-    if active[0] or active[1]:
-        dve = tuple(next(t_e) for _ in range(3)) if active[0] else (0.0, 0.0, 0.0)
-        if active[1]:
-            dve = m.add(dve, m.cross(tuple(next(t_e) for _ in range(3)), r))
-        local_t += [(dv[k], dve[k]) for k in range(3)]
-    if active[2]:
-        ds = [next(t_e) for _ in range(len(condition[2]))]
-        d_turn = sum(params.incidence_mix[:, j] * ds[j] for j in range(len(ds)))
-        d_defl = sum(params.deflection_mix[:, j] * ds[j] for j in range(len(ds)))
-        local_t += [(dturn, d_turn), (ddefl, d_defl)]
-    if active[3]:
-        local_t.append((drho, next(t_e)))
+    dve = m.add(tuple(t_e[0:3]), m.cross(tuple(t_e[3:6]), r))
+    ds = t_e[6:10]
+    d_turn = sum(params.incidence_mix[:, j] * ds[j] for j in range(len(ds)))
+    d_defl = sum(params.deflection_mix[:, j] * ds[j] for j in range(len(ds)))
+    local_t = [(dv_x, dve[0]), (dv_y, dve[1]), (dv_z, dve[2]), (dturn, d_turn), (ddefl, d_defl), (drho, t_e[10])]
     d_f = tuple(sum(col[0][c] * t for col, t in local_t) for c in range(3))
     d_alpha = sum(col[1] * t for col, t in local_t)
     d_sums = sum_over_elements(*d_f, *m.cross(r, d_f))
