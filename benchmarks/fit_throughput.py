@@ -9,8 +9,9 @@ Measures, on this machine, in float64 (compilation timed apart from running):
    default central differences ("central") and with ``jax.jacfwd`` ("forward"),
    and how closely the two agree (relative difference of J^T J and J^T r);
 3. the synthetic identification case of tests/test_fit.py (4 manoeuvres, 8 s
-   at 20 Hz, 10 parameters): wall time of a cold fit (compilation included) and
-   of a warm one (same shapes, new noise).
+   at 20 Hz, 7 aircraft parameters): wall time of a cold fit (the process's
+   first, compilation included; measured first) and of a warm one (same
+   shapes, new noise).
 
   python benchmarks/fit_throughput.py [--quick] [--no-forward]
 
@@ -101,8 +102,10 @@ def normal_equation_throughput(ac, records, jacobian):
                  state_prior_w=jnp.asarray(ft.STATE_SCALE / ft.STATE_PRIOR_SIGMA))
     data = {k: jnp.asarray(v) for k, v in data_np.items()}
     x = jnp.asarray(np.random.default_rng(0).normal(0, 0.1, st + 10 * S))
-    fn = lambda x: ft._normal_equations(x, data, pdata, ac, jf.ISA(), jnp.asarray(1.0), jnp.asarray(False),  # noqa
-                                        cfg=cfg)
+    # a jit of its own, so that its compile time is measured even after the fits compiled the same program
+    normal_equations = jax.jit(ft._normal_equations_impl, static_argnames=("cfg",), compiler_options=compiler_options())
+    fn = lambda x: normal_equations(x, data, pdata, ac, jf.ISA(), jnp.asarray(1.0), jnp.asarray(False),  # noqa
+                                    cfg=cfg)
     first, run = timed(fn, x)
     ev = fn(x)
     steps = S * 40 * 2
@@ -124,6 +127,20 @@ def main():
         t0 = time.perf_counter()
         records, _ = mn.synthetic_records(ac, truth, groups=DEMO_GROUPS, seed=0)
         out["make_records_s"] = time.perf_counter() - t0
+        # the synthetic fits first, so that the first one is cold (nothing below has compiled its program)
+        fits = []
+        for seed in (0, 1):
+            recs = records if seed == 0 else mn.synthetic_records(ac, truth, groups=DEMO_GROUPS, seed=seed)[0]
+            res = ft.fit(ac, recs, free="cl_scale,cd_scale,mass,cg", groups=DEMO_GROUPS, priors={"cd_scale": 0.2},
+                         adam_steps=10, finish_steps=40, progress=False)
+            errors = {k: res.params[k] - truth[k] for k in truth}
+            fits.append(dict(seed=seed, wall_s=res.seconds, iterations=len(res.loss_history),
+                             converged=res.converged, chi2_per_dof=res.chi2 / res.dof,
+                             errors=errors, z_scores={k: errors[k] / res.std[k] for k in truth}))
+            print(f"fit seed {seed}: {res.seconds:.1f} s, {len(res.loss_history)} iterations")
+        out["synthetic_fit"] = {"cold": fits[0], "warm": fits[1],
+                                "note": "cold: the process's first fit (run before anything else compiles the "
+                                        "fit's program), compilation included; warm: same shapes, new noise"}
         out["gradient"] = [gradient_throughput(ac, records, steps) for steps in ((40,) if args.quick else (40, 160))]
         print("gradient:", out["gradient"])
         central, ev_c = normal_equation_throughput(ac, records, "central")
@@ -136,18 +153,6 @@ def main():
             rel_g = float(jnp.linalg.norm(ev_c["g"] - ev_f["g"]) / jnp.linalg.norm(ev_f["g"]))
             out["central_vs_forward"] = {"max_rel_diff_JTJ": rel_a, "rel_diff_JTr": rel_g}
             print("normal equations (forward):", forward, out["central_vs_forward"])
-        fits = []
-        for seed in (0, 1):
-            recs = records if seed == 0 else mn.synthetic_records(ac, truth, groups=DEMO_GROUPS, seed=seed)[0]
-            res = ft.fit(ac, recs, free="cl_scale,cd_scale,mass,cg", groups=DEMO_GROUPS, priors={"cd_scale": 0.2},
-                         adam_steps=10, finish_steps=40, progress=False)
-            errors = {k: res.params[k] - truth[k] for k in truth}
-            fits.append(dict(seed=seed, wall_s=res.seconds, iterations=len(res.loss_history),
-                             converged=res.converged, chi2_per_dof=res.chi2 / res.dof,
-                             errors=errors, z_scores={k: errors[k] / res.std[k] for k in truth}))
-            print(f"fit seed {seed}: {res.seconds:.1f} s, {len(res.loss_history)} iterations")
-        out["synthetic_fit"] = {"cold": fits[0], "warm": fits[1],
-                                "note": "cold includes compilation; warm reuses the compiled kernel"}
     OUT.parent.mkdir(parents=True, exist_ok=True)
     OUT.write_text(json.dumps(out, indent=2))
     print(f"wrote {OUT}")

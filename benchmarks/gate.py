@@ -55,13 +55,14 @@ def interleaved_ratio(call_a, work_a: float, call_b, work_b: float, rounds: int 
                 rates_b=r["b"], rounds=rounds)
 
 
-def check(ratio: float, baseline_ratio: float, threshold: float = THRESHOLD) -> tuple[bool, str]:
-    """(passed, message): passed when ratio >= threshold * baseline_ratio."""
+def check(ratio: float, baseline_ratio: float, threshold: float = THRESHOLD,
+          name: str = "jaxflight / C") -> tuple[bool, str]:
+    """(passed, message): passed when ratio >= threshold * baseline_ratio; ``name`` says which ratio."""
     if not (baseline_ratio > 0):
         raise ValueError(f"baseline ratio must be positive, got {baseline_ratio!r}")
     rel = ratio / baseline_ratio
     ok = rel >= threshold
-    msg = (f"jaxflight / C = {ratio:.3f}, baseline {baseline_ratio:.3f}: {100 * rel:.0f} % of the baseline "
+    msg = (f"{name} = {ratio:.3f}, baseline {baseline_ratio:.3f}: {100 * rel:.0f} % of the baseline "
            f"({'>=' if ok else '<'} {100 * threshold:.0f} %) -> {'PASS' if ok else 'FAIL'}")
     return ok, msg
 
@@ -70,17 +71,17 @@ _RUNNERS: dict = {}  # compiled once per process (the second measurement and the
 
 
 def check_with_retry(measure_ratio, baseline_ratio: float, threshold: float = THRESHOLD, rounds: int = 5,
-                     log=print) -> tuple[bool, str]:
+                     log=print, name: str = "jaxflight / C") -> tuple[bool, str]:
     """``check`` on ``measure_ratio(rounds)``; when that fails, once more on ``measure_ratio(2 * rounds)``.
 
     A real regression fails both; a burst of foreign load during the first measurement rarely
     lasts through the second, longer one.
     """
-    ok, msg = check(measure_ratio(rounds), baseline_ratio, threshold)
+    ok, msg = check(measure_ratio(rounds), baseline_ratio, threshold, name)
     log(f"gate: {msg}")
     if not ok:
         log("gate: below the threshold; measuring again with twice the rounds")
-        ok, msg = check(measure_ratio(2 * rounds), baseline_ratio, threshold)
+        ok, msg = check(measure_ratio(2 * rounds), baseline_ratio, threshold, name)
         log(f"gate (second measurement): {msg}")
     return ok, msg
 
@@ -133,7 +134,7 @@ def check_overhead(baseline: dict, threshold: float, rounds: int, log=print) -> 
             log(f"gate: {part} / bare step = {value:.3f} (baseline {baseline[part]:.3f})")
             return value
 
-        ok, _ = check_with_retry(ratio, baseline[part], threshold, rounds, log=log)
+        ok, _ = check_with_retry(ratio, baseline[part], threshold, rounds, log=log, name=f"{part} / bare step")
         ok_all &= ok
     return ok_all
 
@@ -177,7 +178,7 @@ def check_gradient(baseline: float | None, threshold: float, rounds: int, log=pr
         log(f"gate: gradient / forward = {value:.3f} ({1 / value:.2f}x the forward time; baseline {baseline:.3f})")
         return value
 
-    return check_with_retry(ratio, baseline, threshold, rounds, log=log)[0]
+    return check_with_retry(ratio, baseline, threshold, rounds, log=log, name="gradient / forward")[0]
 
 
 def main(argv=None) -> int:

@@ -30,6 +30,7 @@ def test_check_synthetic():
     assert not gate.check(1.2, 2.5)[0] and gate.check(2.5, 2.5)[0]
     with pytest.raises(ValueError):
         gate.check(1.0, 0.0)
+    assert gate.check(0.2, 0.19, name="gradient / forward")[1].startswith("gradient / forward = 0.200")
 
 
 def test_gate_fails_on_a_doubled_step_and_passes_without():

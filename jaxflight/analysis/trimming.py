@@ -758,36 +758,62 @@ def trim(aircraft: Aircraft, airspeed, altitude=0.0, flight_path_angle=0.0, bank
     atmosphere = ISA() if atmosphere is None else atmosphere
     atmosphere = jax.tree_util.tree_map(lambda x: jnp.asarray(x, dtype), atmosphere)
     arrays = {k: jnp.asarray(0.0 if v is None else v, dtype) for k, v in values.items()}
-    shape = jnp.broadcast_shapes(*(a.shape for a in arrays.values()))
+    shape = tuple(jnp.broadcast_shapes(*(a.shape for a in arrays.values())))
     n = int(np.prod(shape, dtype=np.int64))
     if n == 0:
         raise ValueError(f"trim: the inputs broadcast to an empty batch of shape {shape}")
-    flat = {k: jnp.broadcast_to(a, shape).reshape(n) for k, a in arrays.items()}
-    cond = TrimConditions(gravity=jnp.full((n,), gravity, dtype), **flat)
-    if initial_guess is None:
-        z0 = jax.vmap(lambda c: _initial_guess(c, mode, dtype))(cond)
-    else:
-        z0 = jnp.broadcast_to(jnp.asarray(initial_guess, dtype), shape + (len(UNKNOWNS),)).reshape(n, -1)
+    guess = None if initial_guess is None else jnp.asarray(initial_guess, dtype)
+    cond, z0 = _batch_conditions(arrays, jnp.asarray(gravity, dtype), guess, shape=shape, mode=mode)
     if tol is None:
         tol = 1e-10 if dtype == jnp.float64 else 2e-4
     # Pad the batch to a bucket size (padding lanes repeat lane 0) so that nearby batch sizes share
-    # one compiled solver; results are sliced back.
+    # one compiled solver; results are sliced back. (The host-side steps around the solver are
+    # jitted too: on a first call their eager operations each cost a compile.)
     size = batch_bucket(n)
-    pad = lambda a: jnp.concatenate([a, jnp.broadcast_to(a[:1], (size - n,) + a.shape[1:])]) if size > n else a
-    cut = lambda tree: jax.tree_util.tree_map(lambda x: x[:n], tree)
     # 1. solve, with no derivatives (a primal computation, compiled once per shape and options)
-    frozen = jax.lax.stop_gradient((aircraft, jax.tree_util.tree_map(pad, cond), atmosphere))
-    solved = cut(_solve_batch(*frozen, jax.lax.stop_gradient(pad(z0)), jnp.asarray(tol, dtype),
-                              jnp.asarray(max_iterations, jnp.int32), mode=mode, method=method))
+    frozen = jax.lax.stop_gradient((aircraft, _padded(cond, size=size), atmosphere))
+    solved = _lanes(_solve_batch(*frozen, jax.lax.stop_gradient(_padded(z0, size=size)), jnp.asarray(tol, dtype),
+                                 jnp.asarray(max_iterations, jnp.int32), mode=mode, method=method), n=n)
     if polish and method == "broyden" and _is_concrete(solved["status"]):
-        solved = _polish(solved, z0, frozen[0], jax.tree_util.tree_map(lambda x: x[:n], frozen[1]), frozen[2], tol,
-                         mode)
+        solved = _polish(solved, z0, frozen[0], _lanes(frozen[1], n=n), frozen[2], tol, mode)
     # 2. the differentiable outputs, with implicit-function-theorem derivatives
-    padded = jax.tree_util.tree_map(pad, (cond, solved["z"], solved["r"], solved["converged"]))
-    out = cut(_finish_batch(aircraft, *padded, atmosphere=atmosphere, mode=mode))
+    padded = _padded((cond, solved["z"], solved["r"], solved["converged"]), size=size)
+    out = _finish_batch(aircraft, *padded, atmosphere=atmosphere, mode=mode)
     result = TrimResult(status=solved["status"], limits=solved["limits"], iterations=solved["iterations"],
-                        stall=solved["stall"], z=solved["z"], **out)
-    return jax.tree_util.tree_map(lambda x: x.reshape(shape + x.shape[1:]), result)
+                        stall=solved["stall"], z=solved["z"], **_lanes(out, n=n))
+    return _lanes(result, n=n, shape=shape)
+
+
+@lazy_jit(static_argnames=("shape", "mode"))
+def _batch_conditions(arrays: dict, gravity, initial_guess, *, shape: tuple, mode: str):
+    """The batch's (n,) ``TrimConditions`` and (n, 7) starting points, n = prod(shape) (the inputs broadcast)."""
+    n = math.prod(shape)
+    flat = {k: jnp.broadcast_to(a, shape).reshape(n) for k, a in arrays.items()}
+    cond = TrimConditions(gravity=jnp.full((n,), gravity), **flat)
+    if initial_guess is None:
+        z0 = jax.vmap(lambda c: _initial_guess(c, mode, gravity.dtype))(cond)
+    else:
+        z0 = jnp.broadcast_to(initial_guess, shape + (len(UNKNOWNS),)).reshape(n, -1)
+    return cond, z0
+
+
+def _padded(tree, *, size: int):
+    """Every leaf (n, ...) padded to (size, ...) with copies of lane 0 (``tree`` itself when n == size)."""
+    n = jax.tree_util.tree_leaves(tree)[0].shape[0]
+    return tree if n == size else _pad_lanes(tree, size=size)
+
+
+@lazy_jit(static_argnames=("size",))
+def _pad_lanes(tree, *, size: int):
+    return jax.tree_util.tree_map(
+        lambda a: jnp.concatenate([a, jnp.broadcast_to(a[:1], (size - a.shape[0],) + a.shape[1:])]), tree)
+
+
+@lazy_jit(static_argnames=("n", "shape"))
+def _lanes(tree, *, n: int, shape: tuple | None = None):
+    """The first n lanes of every leaf, reshaped to ``shape`` + its trailing axes if given."""
+    cut = jax.tree_util.tree_map(lambda x: x[:n], tree)
+    return cut if shape is None else jax.tree_util.tree_map(lambda x: x.reshape(shape + x.shape[1:]), cut)
 
 
 def _polish(solved: dict, z0, aircraft, cond, atmosphere, tol, mode: str, max_iterations: int = 40) -> dict:
