@@ -734,7 +734,7 @@ def fit(aircraft: Aircraft, records: FlightRecord | Sequence[FlightRecord], free
       segment_length: samples per shooting segment (static).
       substeps: simulator steps per sample interval; integrator: "euler"
         (default), "semi_implicit" or "rk4" (the synthetic case of
-        tests/test_fit.py: Euler 9.8 s cold / 2.2 s warm, RK4 16 s / 5.4 s;
+        tests/test_fit.py: Euler 5.2 s cold / 2.1 s warm, RK4 11 s / 7 s;
         the rollouts use the element-vectorised loads kernel, which compiles
         in a third of the unrolled kernel's time: docs/gradients.md).
       adam_steps, adam_lr: first phase (optax.adam on normalised variables).
@@ -750,7 +750,7 @@ def fit(aircraft: Aircraft, records: FlightRecord | Sequence[FlightRecord], free
       jacobian: "central" (default: central differences of the batched, compiled
         simulator, step ``FD_STEP`` in normalised units) or "forward"
         (``jax.jacfwd`` through the rollout: exact; on the synthetic case
-        15 s cold / 1.8 s warm against central differences' 9.8 s / 2.2 s, so
+        10.5 s cold / 1.5 s warm against central differences' 5.2 s / 2.1 s, so
         faster once compiled; benchmarks/fit_throughput.py checks that the two
         agree).
       progress: tqdm progress bar (default: on when the fit has > 50 iterations).
