@@ -401,8 +401,7 @@ def _wind_tuple(wind):
 
 
 def loads(aircraft: Aircraft, state: State, controls: Controls, *, atmosphere=None, wind=None,
-          gravity: float = STANDARD_GRAVITY, dispersion: Dispersion | None = None,
-          loads_kernel: str = "unrolled") -> Loads:
+          gravity: float = STANDARD_GRAVITY, dispersion: Dispersion | None = None) -> Loads:
     """Forces and moments on one aircraft (the seed's CalcAirplaneLoads, plus gravity).
 
     Args:
@@ -411,12 +410,10 @@ def loads(aircraft: Aircraft, state: State, controls: Controls, *, atmosphere=No
       atmosphere: ``ISA()`` (default) or ``ConstantAtmosphere(density)``.
       wind: (3,) world-frame air velocity [m/s]; default calm.
       gravity: [m/s^2] along world -z.
-      loads_kernel: "unrolled" (default) or "vectorised" (``dynamics.derivative``).
     """
     atmosphere = ISA() if atmosphere is None else atmosphere
     y = flatten_state(state)
-    _, d = derivative(aircraft, y, controls, atmosphere, _wind_tuple(wind), gravity, dispersion,
-                      loads_kernel=loads_kernel)
+    _, d = derivative(aircraft, y, controls, atmosphere, _wind_tuple(wind), gravity, dispersion)
     weight = dispersed_mass_properties(aircraft, dispersion)[0] * gravity
     force_world = m.quat_rotate(y.quaternion, d.force_body)
     force_world = (force_world[0], force_world[1], force_world[2] - weight)

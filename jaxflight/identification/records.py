@@ -370,8 +370,7 @@ def wrap_angle(x):
     return jnp.arctan2(jnp.sin(x), jnp.cos(x))
 
 
-def measure(aircraft, state, controls, channels: Iterable[str], *, atmosphere=None, wind=None,
-            loads_kernel: str = "unrolled", force_body=None):
+def measure(aircraft, state, controls, channels: Iterable[str], *, atmosphere=None, wind=None, force_body=None):
     """The output channels of one aircraft in one state (what its sensors would read, noise-free).
 
     Args:
@@ -380,7 +379,6 @@ def measure(aircraft, state, controls, channels: Iterable[str], *, atmosphere=No
       controls: the ``Controls`` applied at this instant (accelerations depend on them).
       channels: names from ``OUTPUT_CHANNELS``.
       atmosphere, wind: as for ``jaxflight.loads`` (airspeed, alpha and beta are relative to ``wind``).
-      loads_kernel: the element-loads kernel for the accelerations (``jaxflight.loads``).
       force_body: the aerodynamic + thrust force in this state, body frame (x forward,
         y port, z up), 3-tuple or (3,) [N], when the caller has it already (a step's
         ``Diagnostics.force_body``); None computes it (``jaxflight.loads``).
@@ -405,8 +403,7 @@ def measure(aircraft, state, controls, channels: Iterable[str], *, atmosphere=No
         values["roll"], values["pitch"], values["heading"] = euler_from_quaternion(state.quaternion)
     if need & {"ax", "ay", "az"}:
         if force_body is None:
-            force_body = loads(aircraft, state, controls, atmosphere=atmosphere, wind=wind,
-                               loads_kernel=loads_kernel).force_body
+            force_body = loads(aircraft, state, controls, atmosphere=atmosphere, wind=wind).force_body
         f = jnp.stack([jnp.asarray(x) for x in force_body]) / aircraft.mass
         values["ax"], values["ay"], values["az"] = f[0], -f[1], -f[2]
     values["airspeed"] = speed
