@@ -7,7 +7,8 @@ Subpackages (read the tree to read the architecture):
 
 * ``core``: state, tables, aircraft, element aerodynamics, rigid-body dynamics,
   integrators and the one stepping layer every feature flies with;
-* ``environment``: atmosphere, wind (steady, 1-cosine gust, Dryden turbulence);
+* ``environment``: wind (steady, 1-cosine gust, Dryden turbulence); the atmosphere is
+  ``core.atmosphere``, status codes ``core.status``;
 * ``control``: the controller protocol and its implementations (PID autopilot);
 * ``analysis``: trim (the one solver), linearisation and modes;
 * ``identification``: flight records, manoeuvres, parameter fitting;
@@ -15,6 +16,9 @@ Subpackages (read the tree to read the architecture):
 * ``envs``: Brax environments (imports brax; not imported here);
 * ``io``: aircraft files, trajectory tables and plots; ``cli``: the command.
 """
+
+from importlib.metadata import PackageNotFoundError
+from importlib.metadata import version as _package_version
 
 from jaxflight import montecarlo
 from jaxflight.analysis.linearization import Linearization, Mode, format_modes, linearize, modes
@@ -32,8 +36,10 @@ from jaxflight.analysis.trimming import (
     trim_residual,
 )
 from jaxflight.control import autopilot
+from jaxflight.core import status
 from jaxflight.core.aero import body_loads, propeller_thrust, thrust_force
 from jaxflight.core.aircraft import CONTROL_AXES, Aircraft, mass_properties
+from jaxflight.core.atmosphere import ISA, ConstantAtmosphere
 from jaxflight.core.compilation import use_classic_cpu_emitters
 from jaxflight.core.dispersion import Dispersion, apply_dispersion
 from jaxflight.core.state import (
@@ -51,14 +57,16 @@ from jaxflight.core.state import (
 from jaxflight.core.stepping import Flight, Loads, advance, fly, loads, rollout, step
 from jaxflight.core.tables import CoefficientTable, piecewise_linear
 from jaxflight.environment import wind
-from jaxflight.environment.atmosphere import ISA, ConstantAtmosphere, ConstantDensity
 from jaxflight.identification.fitting import FitResult, fit
 from jaxflight.identification.manoeuvres import doublet, identification_set, manoeuvre, three_two_one_one
 from jaxflight.identification.records import FlightRecord, RecordFileError, load_records, save_records
 from jaxflight.io.aircraft_file import AircraftFileError, aircraft_from_dict, bourg, load_aircraft
 from jaxflight.io.aircraft_writer import write_aircraft
 
-__version__ = "0.1.0"
+try:  # the version is typed once, in pyproject.toml
+    __version__ = _package_version("jaxflight")
+except PackageNotFoundError:  # a source tree that was never installed
+    __version__ = "0+unknown"
 
 __all__ = [
     # core model
@@ -66,9 +74,9 @@ __all__ = [
     "apply_dispersion", "body_loads", "fly",
     "euler_from_quaternion", "initial_state", "loads", "mass_properties", "piecewise_linear",
     "propeller_thrust", "quaternion_from_euler", "rollout", "step", "thrust_force",
-    "STATUS_INVALID_DT", "STATUS_NAMES", "STATUS_NONFINITE", "STATUS_NONFINITE_INPUT", "STATUS_OK",
+    "STATUS_INVALID_DT", "STATUS_NAMES", "STATUS_NONFINITE", "STATUS_NONFINITE_INPUT", "STATUS_OK", "status",
     # environment and control
-    "ConstantAtmosphere", "ConstantDensity", "ISA", "autopilot", "wind",
+    "ConstantAtmosphere", "ISA", "autopilot", "wind",
     # aircraft files
     "AircraftFileError", "aircraft_from_dict", "bourg", "load_aircraft", "write_aircraft",
     # analysis

@@ -18,6 +18,7 @@ from typing import NamedTuple
 import jax
 import numpy as np
 
+from jaxflight.control.autopilot import AutopilotGains
 from jaxflight.core.aircraft import Aircraft
 
 
@@ -99,4 +100,17 @@ def _solve(fingerprint: str, frozen: _Frozen, airspeed: float, altitude: float, 
     return point
 
 
-__all__ = ["LevelTrim", "TrimError", "aircraft_fingerprint", "level_trim"]
+def trimmed_gains(aircraft, airspeed: float, altitude: float, **overrides) -> AutopilotGains:
+    """``AutopilotGains`` whose feed-forward is the level trim of ``aircraft`` at (airspeed, altitude).
+
+    The trim comes from the one solver (``level_trim``, cached per aircraft and condition);
+    ``overrides`` set any gain (SI, radians).
+    """
+    point = level_trim(aircraft, airspeed, altitude)
+    values = {"trim_throttle": point.throttle, "trim_elevator": point.elevator, "trim_pitch": point.pitch}
+    values.update(overrides)
+    return AutopilotGains(**values)
+
+
+__all__ = ["LevelTrim", "TrimError", "aircraft_fingerprint", "level_trim", "trimmed_gains"]
+

@@ -81,35 +81,36 @@ import numpy as np
 from jax.custom_derivatives import SymbolicZero
 
 from jaxflight.core import status
+from jaxflight.core.status import describe_trim
 from jaxflight.core import vecmath as m
 from jaxflight.core.compilation import batch_bucket, lazy_jit
 from jaxflight.core.pytree import pytree_dataclass
 from jaxflight.core.stepping import CALM
 from jaxflight.core.aero import thrust_force
 from jaxflight.core.aircraft import Aircraft
-from jaxflight.environment.atmosphere import ISA, STANDARD_GRAVITY
+from jaxflight.core.atmosphere import ISA, STANDARD_GRAVITY
 from jaxflight.core.dynamics import Flat, derivative
 from jaxflight.core.state import Controls, State, quaternion_from_euler
 
-# --- status codes (one per lane) -------------------------------------------------------------
-TRIM_CONVERGED = 0  #: max |residual| < tol
-TRIM_INFEASIBLE = 1  #: no steady solution inside the limits; ``limits`` says which bound was hit
-TRIM_MAX_ITERATIONS = 2  #: out of iterations (or stalled progress) with no bound active
-TRIM_NONFINITE = 3  #: bad input or the residual turned non-finite
-TRIM_STATUS_NAMES = status.names(status.TRIM_STATUS)  #: names and messages: ``jaxflight.core.status``
+# Status codes (one per lane) and limit bits (``TrimResult.limits``): aliases of
+# ``jaxflight.core.status.TRIM_STATUS`` and ``TRIM_LIMITS``, where values and messages live.
+TRIM_CONVERGED = status.TRIM_STATUS.converged.value
+TRIM_INFEASIBLE = status.TRIM_STATUS.infeasible.value
+TRIM_MAX_ITERATIONS = status.TRIM_STATUS.max_iterations.value
+TRIM_NONFINITE = status.TRIM_STATUS.nonfinite.value
+TRIM_STATUS_NAMES = status.TRIM_STATUS.names()
 
-# --- limit bits (``TrimResult.limits``), combined with bitwise or ------------------------------
-LIMIT_STALL = 1  #: alpha at the wing's positive critical angle: below the stall speed for this condition
-LIMIT_ALPHA_NEGATIVE = 2  #: alpha at the wing's negative critical angle
-LIMIT_THROTTLE_FULL = 4  #: needs more than full throttle
-LIMIT_THROTTLE_IDLE = 8  #: needs less than idle (negative) thrust
-LIMIT_ELEVATOR_UP = 16  #: needs more than full up (trailing edge up, -1) elevator
-LIMIT_ELEVATOR_DOWN = 32  #: needs more than full down (+1) elevator
-LIMIT_AILERON = 64  #: aileron saturated
-LIMIT_RUDDER = 128  #: rudder saturated
-LIMIT_SIDESLIP = 256  #: sideslip at +-45 deg
-LIMIT_BANK = 512  #: bank at +-80 deg ("turn_rate" mode)
-LIMIT_NAMES = status.names(status.TRIM_LIMITS)
+LIMIT_STALL = status.TRIM_LIMITS.stall.value
+LIMIT_ALPHA_NEGATIVE = status.TRIM_LIMITS.negative_stall.value
+LIMIT_THROTTLE_FULL = status.TRIM_LIMITS.throttle_full.value
+LIMIT_THROTTLE_IDLE = status.TRIM_LIMITS.throttle_idle.value
+LIMIT_ELEVATOR_UP = status.TRIM_LIMITS.elevator_full_up.value
+LIMIT_ELEVATOR_DOWN = status.TRIM_LIMITS.elevator_full_down.value
+LIMIT_AILERON = status.TRIM_LIMITS.aileron_saturated.value
+LIMIT_RUDDER = status.TRIM_LIMITS.rudder_saturated.value
+LIMIT_SIDESLIP = status.TRIM_LIMITS.sideslip_limit.value
+LIMIT_BANK = status.TRIM_LIMITS.bank_limit.value
+LIMIT_NAMES = status.TRIM_LIMITS.names()
 
 #: Names of the seven unknowns (physical values) and of the seven residual components.
 UNKNOWNS = ("alpha", "beta", "throttle", "elevator", "aileron", "rudder", "turn")
@@ -214,14 +215,9 @@ class TrimResult:
 
 
 def describe_status(status, limits) -> np.ndarray:
-    """Human-readable status of each lane, e.g. ``"infeasible: stall, elevator_full_up"``."""
-    status, limits = np.asarray(status), np.asarray(limits)
-    out = np.empty(status.shape, dtype=object)
-    for idx in np.ndindex(status.shape):
-        text = TRIM_STATUS_NAMES.get(int(status[idx]), f"unknown({int(status[idx])})")
-        bits = [name for bit, name in LIMIT_NAMES.items() if int(limits[idx]) & bit]
-        out[idx] = text + (": " + ", ".join(bits) if bits else "")
-    return out
+    """Human-readable status of each lane, e.g. ``"infeasible: stall, elevator_full_up"``
+    (``jaxflight.core.status.describe_trim``)."""
+    return describe_trim(status, limits)
 
 
 # --- geometry of a steady (turning) flight condition ------------------------------------------

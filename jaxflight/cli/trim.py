@@ -31,6 +31,7 @@ from pathlib import Path
 import numpy as np
 
 from jaxflight.cli import AIRCRAFT_HELP, aircraft_from_spec
+from jaxflight.core.status import TRIM_LIMITS
 
 _GRID_FLAGS = {
     "airspeed": ("m/s", "true airspeed"),
@@ -194,7 +195,7 @@ def _run(args, grids, axes, turn_name, modes_at, out_dir) -> int:
     v_limit, limit_bits = _minimum_speeds(aircraft, trim_mod, curves, turn_name)
     for i, key in enumerate(curves):
         curves[key]["v_limit"] = float(v_limit[i])
-        curves[key]["limit_reason"] = _limit_text(trim_mod, int(limit_bits[i]))
+        curves[key]["limit_reason"] = TRIM_LIMITS.describe(int(limit_bits[i]))
     for key, c in curves.items():
         label = _curve_label(key, turn_name)
         if math.isfinite(c["v_limit"]):
@@ -234,11 +235,6 @@ def _curve_label(key, turn_name) -> str:
     if f:
         text += f", flap = {f:.2f}"
     return text
-
-
-def _limit_text(trim_mod, bits: int) -> str:
-    names = [name for bit, name in trim_mod.LIMIT_NAMES.items() if bits & bit]
-    return ", ".join(names) if names else "not trimmed"
 
 
 def _minimum_speeds(aircraft, trim_mod, curves, turn_name):

@@ -17,15 +17,16 @@ import jax.numpy as jnp
 from jaxflight.core import status
 from jaxflight.core.pytree import pytree_dataclass
 
-# Status bits, per lane (``State.status``), combined with bitwise or.
+# Status bits, per lane (``State.status``), combined with bitwise or; values and messages are
+# ``jaxflight.core.status.LANE_STATUS`` (these names are its aliases).
 STATUS_OK = 0
-STATUS_NONFINITE = 1  #: a step produced NaN/inf; the lane is frozen at its last finite state
-STATUS_INVALID_DT = 2  #: dt <= 0 or not finite; the lane is not advanced
-STATUS_NONFINITE_INPUT = 4  #: the state or controls given were not finite; the lane is frozen
-#: bit -> name (messages: ``jaxflight.core.status.LANE_STATUS``).
-STATUS_NAMES = status.names(status.LANE_STATUS)
+STATUS_NONFINITE = status.LANE_STATUS.nonfinite.value
+STATUS_INVALID_DT = status.LANE_STATUS.invalid_dt.value
+STATUS_NONFINITE_INPUT = status.LANE_STATUS.nonfinite_input.value
+#: bit -> name.
+STATUS_NAMES = status.LANE_STATUS.names()
 #: The status bits, in increasing order (what counts of lanes per bit iterate over).
-STATUS_BITS = status.bit_values(status.LANE_STATUS)
+STATUS_BITS = status.LANE_STATUS.values
 
 
 @pytree_dataclass

@@ -227,11 +227,11 @@ def stream_recording(recording, address, *, lane: int = 0, rate: float = 60.0, s
 
     if not (rate > 0 and speed > 0):
         raise ValueError("rate and speed must be > 0")
-    import jaxflight as jf
+    from jaxflight.core.atmosphere import ISA
 
     t = recording.time
     acc = recording.specific_force()[lane]
-    isa = jf.ISA()
+    isa = ISA()
     ratio = np.asarray(isa.density(recording.position[lane, :, 2]) / isa.density(0.0), np.float64)
     with FlightGearSender(address, reference) as sender:
         start = clock()

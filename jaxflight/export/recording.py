@@ -25,20 +25,17 @@ from pathlib import Path
 
 import numpy as np
 
+from jaxflight.core import status as codes
+
 from .kinematics import specific_force_body
 
-#: Lane outcomes, most severe first (a lane with several events shows the first).
-OUTCOMES = ("nonfinite", "ground", "load_factor", "stall", "nominal")
+#: Lane outcomes, most severe first (a lane with several events shows the first); values and
+#: messages: ``jaxflight.core.status.OUTCOMES``.
+OUTCOMES = tuple(c.name for c in reversed(codes.OUTCOMES))
 
 
 class ResultsError(ValueError):
     """A path that is not a jaxflight results folder (or file), or one with bad contents."""
-
-
-def _event_bits() -> dict:
-    import jaxflight as jf
-
-    return dict(jf.montecarlo.EVENT_BITS)
 
 
 @dataclass(frozen=True)
@@ -81,7 +78,7 @@ class Recording:
     def event_names(self, index: int) -> list:
         """Names of the events lane ``index`` (0..S-1) had."""
         bits = int(self.events[index])
-        return [name for name, bit in _event_bits().items() if bits & bit]
+        return [c.name for c in codes.EVENTS if bits & c.value]
 
     def outcome(self, index: int) -> str:
         """The lane's outcome, one of ``OUTCOMES`` (the most severe event; "nonfinite" also for a
@@ -142,9 +139,9 @@ def read_simulate(path: str | Path) -> Recording:
     shape = (x.shape[0], t.size)
     cols = {k: _need(data, path, k, shape, "per lane and record").astype(np.float64)
             for k in ("x", "y", "altitude", "vx", "vy", "vz", "roll_deg", "pitch_deg", "heading_deg", "p", "q", "r")}
-    import jaxflight as jf
+    from jaxflight.core.state import quaternion_from_euler
 
-    q = np.asarray(jf.quaternion_from_euler(np.radians(cols["roll_deg"]), np.radians(cols["pitch_deg"]),
+    q = np.asarray(quaternion_from_euler(np.radians(cols["roll_deg"]), np.radians(cols["pitch_deg"]),
                                             np.radians(cols["heading_deg"])), dtype=np.float64)
     channels = {}
     for k in ("airspeed", "alpha_deg", "stall"):
@@ -152,7 +149,7 @@ def read_simulate(path: str | Path) -> Recording:
             channels[k] = np.asarray(data[k], dtype=np.float64)
     status_col = np.asarray(data["status"]).astype(np.int64) if np.shape(data.get("status")) == shape else None
     status = np.bitwise_or.reduce(status_col, axis=1) if status_col is not None else np.zeros(shape[0], np.int64)
-    bits = _event_bits()
+    bits = {c.name: c.value for c in codes.EVENTS}
     events = np.where(np.min(cols["altitude"], axis=1) <= 0.0, bits["ground"], 0)
     if "stall" in channels:
         events = events | np.where(np.any(channels["stall"] > 0.5, axis=1), bits["stall"], 0)

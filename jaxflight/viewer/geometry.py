@@ -39,7 +39,7 @@ def aircraft_geometry(aircraft) -> dict:
       "deflection_mix" (4,), "incidence_mix" (4,) [rad] per control in ``CONTROL_AXES``,
       "stall_warning" (bool)} ], "control_axes", "drawn_deflection_deg", "hinge_fraction"}
     """
-    import jaxflight as jf
+    from jaxflight.core.aircraft import CONTROL_AXES
 
     r = np.asarray(aircraft.r, np.float64)
     area = np.asarray(aircraft.area, np.float64)
@@ -75,7 +75,7 @@ def aircraft_geometry(aircraft) -> dict:
     hi = np.max([x[1] for x in extent], axis=0)
     return {"name": aircraft.name, "mass": float(aircraft.mass), "length": float(hi[0] - lo[0]),
             "span": float(hi[1] - lo[1]), "height": float(hi[2] - lo[2]), "elements": elements,
-            "control_axes": list(jf.CONTROL_AXES), "drawn_deflection_deg": DRAWN_DEFLECTION_DEG,
+            "control_axes": list(CONTROL_AXES), "drawn_deflection_deg": DRAWN_DEFLECTION_DEG,
             "hinge_fraction": HINGE_FRACTION}
 
 

@@ -1,4 +1,6 @@
-"""Atmosphere models: the 1976 US Standard / ISA atmosphere and a constant one.
+"""Atmosphere models (the 1976 US Standard / ISA atmosphere and a constant one) and standard gravity.
+
+Part of the core (the ground floor): it imports nothing above ``jaxflight.core``.
 
 Every model exposes ``density(h)``, ``pressure(h)`` and ``temperature(h)`` for
 geometric altitude ``h`` [m] (any shape), returning SI values (kg/m^3, Pa, K)
@@ -133,8 +135,3 @@ class ConstantAtmosphere:
     def pressure(self, h):
         """Pressure [Pa] from the ideal gas law, rho * R * T."""
         return self.density(h) * GAS_CONSTANT_AIR * self.temperature(h)
-
-
-def ConstantDensity(density: float) -> ConstantAtmosphere:
-    """``ConstantAtmosphere(density)``, an alias."""
-    return ConstantAtmosphere(density)
