@@ -58,7 +58,7 @@ def main(argv=None) -> int:
     sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
     from jaxflight import montecarlo as mc
     from jaxflight.montecarlo.engine import LaneModel, make_mesh, plain_kernel
-    from jaxflight.montecarlo.run import choose_layout
+    from jaxflight.montecarlo.runner import choose_layout
 
     max_n = int(args.max_n or (1e5 if args.quick else 1e7))
     overhead_n = int(args.overhead_n or (1e5 if args.quick else 1e6))

@@ -1,7 +1,7 @@
 """An independent NumPy implementation of jaxflight's flight model, vectorised over aircraft.
 
 Written from the documented model (the docstrings of ``jaxflight/core/aero.py``,
-``core/tables.py``, ``core/dynamics.py``, ``core/aircraft.py`` and ``environment/atmosphere.py``), not by
+``core/tables.py``, ``core/dynamics.py``, ``core/aircraft.py`` and ``core/atmosphere.py``), not by
 calling or transcribing jaxflight's code: tables are evaluated with
 ``np.interp`` over their real breakpoints (jaxflight uses a sum of ramps),
 normals come from ``element_axes(incidence + turn)`` directly (jaxflight

@@ -14,8 +14,8 @@ from jaxflight.control.autopilot import (
     autopilot,
     autopilot_rollout,
     flight_angles,
-    trimmed_gains,
 )
+from jaxflight.analysis.trim_cache import trimmed_gains
 from jaxflight.core.dispersion import Dispersion, apply_dispersion
 
 G = trimmed_gains(jf.bourg(), 55.0, 1000.0)

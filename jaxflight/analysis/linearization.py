@@ -46,7 +46,7 @@ import numpy as np
 from jaxflight.core import vecmath as m
 from jaxflight.core.pytree import pytree_dataclass, static_field
 from jaxflight.core.aircraft import Aircraft
-from jaxflight.environment.atmosphere import ISA, STANDARD_GRAVITY
+from jaxflight.core.atmosphere import ISA, STANDARD_GRAVITY
 from jaxflight.core.dynamics import Flat
 from jaxflight.core.state import Controls, State, euler_from_quaternion, quaternion_from_euler
 

@@ -32,7 +32,7 @@ the error (conditional anti-windup). Outputs are clipped to the control
 ranges. Gains are plain pytree leaves, so they can be dispersed per lane,
 batched or differentiated.
 
-The feed-forward (``trim_*``) is never typed: ``trimmed_gains(aircraft,
+The feed-forward (``trim_*``) is never typed: ``jaxflight.analysis.trim_cache.trimmed_gains(aircraft,
 airspeed, altitude)`` takes it from the one trim solver for the aircraft at
 hand (the defaults here are 0, no feed-forward). The gains are for the
 default plane (``jaxflight.bourg()``) around 55 m/s at 1000 m, chosen by
@@ -240,20 +240,6 @@ class Autopilot:
         return autopilot_from_flat(self.gains, cstate, self.targets, y, wind, dt)
 
 
-def trimmed_gains(aircraft, airspeed: float, altitude: float, **overrides) -> AutopilotGains:
-    """``AutopilotGains`` whose feed-forward is the level trim of ``aircraft`` at (airspeed, altitude).
-
-    The trim comes from the one solver (``jaxflight.analysis.trim_cache.level_trim``,
-    cached per aircraft and condition); ``overrides`` set any gain (SI, radians).
-    """
-    from jaxflight.analysis.trim_cache import level_trim
-
-    point = level_trim(aircraft, airspeed, altitude)
-    values = {"trim_throttle": point.throttle, "trim_elevator": point.elevator, "trim_pitch": point.pitch}
-    values.update(overrides)
-    return AutopilotGains(**values)
-
-
 def autopilot_rollout(aircraft, state, gains: AutopilotGains, targets: AutopilotTargets, dt, steps: int, *,
                       record_every: int = 1, integrator: str = "euler", atmosphere=None, wind=None):
     """Fly one aircraft under the autopilot (vmap it for a batch).
@@ -273,7 +259,7 @@ def autopilot_rollout(aircraft, state, gains: AutopilotGains, targets: Autopilot
     """
     from jaxflight.core import stepping
     from jaxflight.core.dynamics import unflatten_state
-    from jaxflight.environment.atmosphere import ISA
+    from jaxflight.core.atmosphere import ISA
 
     steps, record_every = int(steps), int(record_every)
     flight = stepping.Flight(aircraft=aircraft, controller=Autopilot(gains, targets),
@@ -298,6 +284,5 @@ __all__ = [
     "autopilot_from_flat",
     "autopilot_rollout",
     "flight_angles",
-    "trimmed_gains",
     "wrap_angle",
 ]

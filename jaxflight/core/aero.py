@@ -40,7 +40,7 @@ from jaxflight.core import vecmath as m
 from jaxflight.core.aircraft import Aircraft
 from jaxflight.core.pytree import pytree_dataclass, static_field
 from jaxflight.core.dispersion import Dispersion, element_entry
-from jaxflight.environment.atmosphere import SEA_LEVEL_DENSITY
+from jaxflight.core.atmosphere import SEA_LEVEL_DENSITY
 from jaxflight.core.state import Controls
 from jaxflight.core.tables import TableArrays, coefficients
 

@@ -49,7 +49,7 @@ from jaxflight.core.dispersion import Dispersion, dispersed_mass_properties
 from jaxflight.core.dynamics import Diagnostics, Flat, derivative, flatten_state, unflatten_state
 from jaxflight.core.pytree import pytree_dataclass, static_field
 from jaxflight.core.state import STATUS_INVALID_DT, STATUS_NONFINITE, STATUS_NONFINITE_INPUT, Controls, State
-from jaxflight.environment.atmosphere import ISA, STANDARD_GRAVITY
+from jaxflight.core.atmosphere import ISA, STANDARD_GRAVITY
 
 ControlsLike = Controls | Callable[[jax.Array, State], Controls]
 WindLike = jax.Array | Callable[[jax.Array, State], jax.Array] | None

@@ -72,7 +72,7 @@ from jaxflight.core.pytree import pytree_dataclass
 from jaxflight.core.state import Controls, State, initial_state
 from jaxflight.envs.randomization import DispersionSampler, default_dispersions
 from jaxflight.environment import wind as wind_mod
-from jaxflight.environment.atmosphere import ISA
+from jaxflight.core.atmosphere import ISA
 from jaxflight.io.aircraft_file import bourg
 from jaxflight.montecarlo.scenario import Dispersions
 

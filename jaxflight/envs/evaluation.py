@@ -22,7 +22,8 @@ from typing import NamedTuple
 import jax
 import jax.numpy as jnp
 
-from jaxflight.control.autopilot import AutopilotGains, AutopilotState, autopilot, flight_angles, trimmed_gains
+from jaxflight.analysis.trim_cache import trimmed_gains
+from jaxflight.control.autopilot import AutopilotGains, AutopilotState, autopilot, flight_angles
 from jaxflight.envs.core import FlightEnv, air_data, quat4
 
 

@@ -73,7 +73,7 @@ import numpy as np
 
 from jaxflight.core.compilation import lazy_jit
 from jaxflight.core.aircraft import CONTROL_AXES, Aircraft, mass_properties
-from jaxflight.environment.atmosphere import ISA
+from jaxflight.core.atmosphere import ISA
 from jaxflight.identification.records import (
     ANGLE_CHANNELS,
     CONTROL_CHANNELS,

@@ -59,6 +59,8 @@ from typing import Iterable, Mapping, Sequence
 
 import numpy as np
 
+from jaxflight.io.fields import FieldError
+
 CONTROL_CHANNELS = ("throttle", "aileron", "elevator", "rudder", "flap")
 #: controls that may be left out of a record (filled with 0).
 OPTIONAL_CONTROLS = ("flap",)
@@ -77,12 +79,15 @@ TYPICAL_NOISE = {"airspeed": 0.3, "altitude": 0.5, "climb_rate": 0.2, "alpha": 0
 UNIFORM_TIME_RTOL = 1e-6
 
 
-class RecordFileError(ValueError):
+class RecordFileError(FieldError):
     """A problem in a flight record; names the file (or record) and the channel."""
 
-    def __init__(self, source: str, channel: str, problem: str):
-        self.source, self.channel, self.problem = source, channel, problem
-        super().__init__(f"{source}: channel '{channel}': {problem}")
+    noun = "channel"
+
+    @property
+    def channel(self) -> str:
+        """The channel (the ``field``) at fault."""
+        return self.field
 
 
 @dataclasses.dataclass(frozen=True)
@@ -487,7 +492,7 @@ def simulate_record(aircraft, state, controls: np.ndarray | Mapping[str, np.ndar
         if c not in noise:
             raise ValueError(f"no noise level for channel {c!r}")
     dtype = jnp.result_type(float)
-    from jaxflight.environment.atmosphere import ISA
+    from jaxflight.core.atmosphere import ISA
 
     atmosphere = ISA() if atmosphere is None else atmosphere
     wind_arr = jnp.zeros(3, dtype) if wind is None else jnp.asarray(wind, dtype)

@@ -57,6 +57,7 @@ import numpy as np
 
 from jaxflight.core.aircraft import ANGLE_OF_ATTACK_MODELS, CONTROL_AXES, Aircraft
 from jaxflight.core.tables import OUTSIDE_MODELS, CoefficientTable, lifting_line, stack_tables
+from jaxflight.io.fields import FieldChecker, FieldError
 
 FT = 0.3048
 LENGTH_UNITS = {"m": 1.0, "ft": FT, "in": 0.0254}
@@ -82,94 +83,12 @@ _ELEMENT_FIELDS = {
 }
 
 
-class AircraftFileError(ValueError):
+class AircraftFileError(FieldError):
     """A problem in an aircraft file; the message names the file, the field and the fix."""
 
-    def __init__(self, source: str, field: str, problem: str):
-        self.source, self.field, self.problem = source, field, problem
-        super().__init__(f"{source}: field '{field}': {problem}")
 
 
-class _Checker:
-    """Typed field access that raises ``AircraftFileError`` with the field's full path."""
-
-    def __init__(self, source: str):
-        self.source = source
-
-    def fail(self, field: str, problem: str):
-        raise AircraftFileError(self.source, field, problem)
-
-    def known(self, table: dict, allowed: set, where: str):
-        for key in table:
-            if key not in allowed:
-                self.fail(f"{where}{key}", f"unknown field; allowed here: {', '.join(sorted(allowed))}")
-
-    def table(self, parent: dict, key: str, where: str, required: bool = True) -> dict:
-        if key not in parent:
-            if required:
-                self.fail(f"{where}{key}", "missing; add the table")
-            return {}
-        value = parent[key]
-        if not isinstance(value, dict):
-            self.fail(f"{where}{key}", f"must be a table, got {type(value).__name__}")
-        return value
-
-    def string(self, parent: dict, key: str, where: str, default: str | None = None) -> str:
-        if key not in parent:
-            if default is None:
-                self.fail(f"{where}{key}", "missing; add a string")
-            return default
-        value = parent[key]
-        if not isinstance(value, str):
-            self.fail(f"{where}{key}", f"must be a string, got {type(value).__name__} {value!r}")
-        return value
-
-    def boolean(self, parent: dict, key: str, where: str, default: bool) -> bool:
-        value = parent.get(key, default)
-        if not isinstance(value, bool):
-            self.fail(f"{where}{key}", f"must be true or false, got {value!r}")
-        return value
-
-    def number(self, parent: dict, key: str, where: str, default: float | None = None,
-               positive: bool = False, nonnegative: bool = False) -> float:
-        if key not in parent:
-            if default is None:
-                self.fail(f"{where}{key}", "missing; add a number")
-            return float(default)
-        value = parent[key]
-        if isinstance(value, bool) or not isinstance(value, (int, float)):
-            self.fail(f"{where}{key}", f"must be a number, got {type(value).__name__} {value!r}")
-        value = float(value)
-        if not math.isfinite(value):
-            self.fail(f"{where}{key}", f"must be finite, got {value}")
-        if positive and value <= 0:
-            self.fail(f"{where}{key}", f"must be > 0, got {value}")
-        if nonnegative and value < 0:
-            self.fail(f"{where}{key}", f"must be >= 0, got {value}")
-        return value
-
-    def vector(self, parent: dict, key: str, where: str, length: int | None = None,
-               default: list | None = None, nonnegative: bool = False) -> np.ndarray:
-        if key not in parent:
-            if default is None:
-                self.fail(f"{where}{key}", "missing; add a list of numbers")
-            return np.asarray(default, np.float64)
-        value = parent[key]
-        if not isinstance(value, list) or not value:
-            self.fail(f"{where}{key}", f"must be a non-empty list of numbers, got {value!r}")
-        for i, v in enumerate(value):
-            if isinstance(v, bool) or not isinstance(v, (int, float)):
-                self.fail(f"{where}{key}[{i}]", f"must be a number, got {type(v).__name__} {v!r}")
-            if not math.isfinite(float(v)):
-                self.fail(f"{where}{key}[{i}]", f"must be finite, got {v}")
-            if nonnegative and v < 0:
-                self.fail(f"{where}{key}[{i}]", f"must be >= 0, got {v}")
-        if length is not None and len(value) != length:
-            self.fail(f"{where}{key}", f"must have {length} entries, got {len(value)}")
-        return np.asarray(value, np.float64)
-
-
-def _read_table(chk: _Checker, name: str, spec: dict) -> CoefficientTable:
+def _read_table(chk: FieldChecker, name: str, spec: dict) -> CoefficientTable:
     where = f"tables.{name}."
     if not isinstance(spec, dict):
         chk.fail(f"tables.{name}", "must be a table")
@@ -213,7 +132,7 @@ def _read_table(chk: _Checker, name: str, spec: dict) -> CoefficientTable:
     )
 
 
-def _read_propulsion(chk: _Checker, prop: dict, scale: dict) -> dict:
+def _read_propulsion(chk: FieldChecker, prop: dict, scale: dict) -> dict:
     """The engine fields of ``Aircraft`` (SI) from the [propulsion] table."""
     where = "propulsion."
     propeller_keys = {"power", "static_thrust", "propeller_efficiency", "throttle_exponent", "propeller_exponent"}
@@ -246,7 +165,7 @@ def _read_propulsion(chk: _Checker, prop: dict, scale: dict) -> dict:
     return out
 
 
-def _control_mix(chk: _Checker, spec: dict, key: str, where: str, scale: float) -> np.ndarray:
+def _control_mix(chk: FieldChecker, spec: dict, key: str, where: str, scale: float) -> np.ndarray:
     mix = chk.table(spec, key, where, required=False)
     out = np.zeros(len(CONTROL_AXES))
     for control in mix:
@@ -265,7 +184,7 @@ def aircraft_from_dict(data: dict[str, Any], source: str = "<dict>") -> Aircraft
     Raises:
       AircraftFileError: naming ``source`` and the offending field.
     """
-    chk = _Checker(source)
+    chk = FieldChecker(source, AircraftFileError)
     chk.known(data, _TOP_FIELDS, "")
     name = chk.string(data, "name", "")
     units = chk.table(data, "units", "")

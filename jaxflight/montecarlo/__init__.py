@@ -6,14 +6,14 @@
     print(res.summary_table())
 
 See ``scenario`` (what a scenario holds, and its TOML form), ``engine`` (the
-per-lane model and the sharded chunk kernel), ``run`` (chunking,
+per-lane model and the sharded chunk kernel), ``runner`` (``run``: chunking,
 checkpoints, several hosts), ``stats`` (streamed moments, histogram
 quantiles, Wilson intervals) and ``plots``.
 """
 
 from jaxflight.montecarlo.checkpoint import load_checkpoint
 from jaxflight.montecarlo.engine import EVENT_BITS, LaneModel, make_mesh
-from jaxflight.montecarlo.run import STATE_COLUMNS, MonteCarloResult, choose_layout, run
+from jaxflight.montecarlo.runner import STATE_COLUMNS, MonteCarloResult, choose_layout, run
 from jaxflight.montecarlo.scenario import (
     OUTPUTS,
     ControlSpec,

@@ -47,7 +47,7 @@ from jaxflight.core.pytree import pytree_dataclass, static_field
 from jaxflight.core.state import STATUS_BITS, Controls, initial_state
 from jaxflight.core.tables import piecewise_linear
 from jaxflight.environment import wind as wind_mod
-from jaxflight.environment.atmosphere import ISA
+from jaxflight.core.atmosphere import ISA
 from jaxflight.environment.wind import WindField
 from jaxflight.montecarlo.scenario import CONTROL_NAMES, EVENT_NAMES, Dist, Scenario, resolve_trim
 

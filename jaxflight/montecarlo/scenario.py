@@ -37,7 +37,8 @@ import numpy as np
 from jaxflight.core import status
 from jaxflight.control.autopilot import ANGLE_FIELDS, GAIN_FIELDS, AutopilotGains
 from jaxflight.core.integrators import INTEGRATORS
-from jaxflight.io.aircraft_file import AircraftFileError, _Checker
+from jaxflight.io.aircraft_file import AircraftFileError
+from jaxflight.io.fields import FieldChecker, FieldError
 from jaxflight.environment.wind import SEVERITIES
 
 DATA_DIR = Path(__file__).resolve().parent.parent / "data"
@@ -69,17 +70,8 @@ OUTPUTS = {
 }
 
 
-class ScenarioError(ValueError):
+class ScenarioError(FieldError):
     """A problem in a scenario; the message names the source, the field and the fix."""
-
-    def __init__(self, source: str, field: str, problem: str):
-        self.source, self.field, self.problem = source, field, problem
-        super().__init__(f"{source}: field '{field}': {problem}")
-
-
-class _ScenarioChecker(_Checker):
-    def fail(self, field: str, problem: str):
-        raise ScenarioError(self.source, field, problem)
 
 
 # ----------------------------------------------------------------------------------------------
@@ -500,7 +492,7 @@ def scenario_from_dict(data: dict, source: str = "<dict>", base_dir: str | Path 
     Raises:
       ScenarioError: naming ``source`` and the offending field.
     """
-    chk = _ScenarioChecker(source)
+    chk = FieldChecker(source, ScenarioError)
     if not isinstance(data, dict):
         chk.fail("<file>", "must be a TOML table")
     top = {"name", "description", "aircraft", "simulation", "initial", "dispersions", "controls", "environment",
