@@ -1,7 +1,7 @@
 """Build and call the plain-C reference of the flight model (``benchmarks/c_reference/``).
 
     from benchmarks import c_ref
-    lib = c_ref.build()                      # gcc -O3 -march=native -fopenmp -fno-math-errno (cached)
+    lib = c_ref.build()                      # gcc -O3 -march=native -fopenmp -fno-math-errno -fno-trapping-math (cached)
     model = c_ref.pack(jf.bourg())           # the flat parameter vector the C code reads
     y = c_ref.state_rows(state, np.float32)  # (13, N) rows: position, velocity, quaternion, omega
     lib.rollout(model, controls, y, steps=100, dt=0.01, integrator="euler")   # in place
@@ -16,8 +16,10 @@ command and its output when compilation fails.
 from __future__ import annotations
 
 import ctypes
+import functools
 import hashlib
 import os
+import re
 import shutil
 import subprocess
 import tempfile
@@ -28,10 +30,6 @@ import numpy as np
 from . import numpy_reference as ref
 
 SRC = Path(__file__).resolve().parent / "c_reference"
-# -fno-math-errno changes no value (only whether sqrt/exp set errno); without it every sqrt
-# keeps a branch to libm and gcc leaves those loops scalar. -mprefer-vector-width=512: gcc's
-# default on AVX-512 machines is 256-bit vectors (jaxflight's benchmarks set XLA's equivalent).
-BASE_FLAGS = ["-O3", "-march=native", "-fopenmp", "-fno-math-errno", "-mprefer-vector-width=512"]
 VARIANTS = {"c": [], "c-fastmath": ["-ffast-math"]}
 EL_HEADER = 24  # doubles per element before its tables (jf_ref.c)
 CONTROL_ORDER = ("throttle", "aileron", "elevator", "rudder", "flap")
@@ -50,6 +48,32 @@ def compiler() -> str:
     return cc
 
 
+@functools.lru_cache(maxsize=None)
+def target_has_avx512(march: str = "native") -> bool:
+    """Whether gcc's ``-march=<march>`` target has AVX-512F (from the compiler's own predefined macros)."""
+    proc = subprocess.run([compiler(), f"-march={march}", "-dM", "-E", "-x", "c", os.devnull],
+                          capture_output=True, text=True)
+    if proc.returncode:
+        raise RuntimeError(f"{compiler()} -march={march} -dM -E failed:\n{proc.stderr}")
+    return "__AVX512F__" in proc.stdout
+
+
+def base_flags(march: str = "native") -> list:
+    """The reference's compiler flags for ``-march=<march>``.
+
+    -fno-math-errno changes no value (only whether sqrt/exp set errno); without it every sqrt
+    keeps a branch to libm and gcc leaves those loops scalar. -fno-trapping-math changes no value
+    either (it tells gcc that floating-point exceptions do not trap, LLVM's and so XLA's default
+    floating-point environment); without it gcc 12 on AVX2 (no mask registers) will not if-convert a
+    loop that holds both a float comparison and a libmvec call, and those loops stay scalar
+    (about 10x per thread on a znver3 EPYC). -mprefer-vector-width=512 only on
+    AVX-512 targets: gcc's default there is 256-bit vectors (jaxflight's benchmarks set XLA's
+    equivalent); on AVX2 targets it asks for a width the target does not have.
+    """
+    flags = ["-O3", f"-march={march}", "-fopenmp", "-fno-math-errno", "-fno-trapping-math"]
+    return flags + (["-mprefer-vector-width=512"] if target_has_avx512(march) else [])
+
+
 def _libmvec_flags() -> list:
     """glibc's libmvec has atan2/exp/log vector variants from 2.35 on (x86_64); older: scalar libm calls."""
     try:
@@ -63,7 +87,7 @@ def _libmvec_flags() -> list:
 def compile_c(source: str, extra_flags=(), shared: bool = True, name: str | None = None) -> Path:
     """Compile ``c_reference/<source>`` (cached by source text and flags); returns the output path."""
     cc = compiler()
-    flags = BASE_FLAGS + list(extra_flags) + (["-shared", "-fPIC"] if shared else []) + _libmvec_flags()
+    flags = base_flags() + list(extra_flags) + (["-shared", "-fPIC"] if shared else []) + _libmvec_flags()
     text = "".join((SRC / f).read_text() for f in sorted(os.listdir(SRC)) if f.endswith((".c", ".h")))
     key = hashlib.sha256((text + " ".join([cc] + flags)).encode()).hexdigest()[:16]
     out = _cache_dir() / f"{name or Path(source).stem}-{key}{'.so' if shared else ''}"
@@ -83,7 +107,7 @@ class CLib:
 
     def __init__(self, variant: str = "c"):
         self.variant = variant
-        self.flags = BASE_FLAGS + VARIANTS[variant]
+        self.flags = base_flags() + VARIANTS[variant]
         self.path = compile_c("jf_ref.c", VARIANTS[variant], name=f"jf_ref-{variant}")
         self._lib = ctypes.CDLL(str(self.path))
         dp = ctypes.POINTER(ctypes.c_double)
@@ -115,7 +139,7 @@ _LIBS: dict = {}
 
 
 def build(variant: str = "c") -> CLib:
-    """The compiled reference library (``"c"``: ``BASE_FLAGS``; ``"c-fastmath"``: plus -ffast-math)."""
+    """The compiled reference library (``"c"``: ``base_flags()``; ``"c-fastmath"``: plus -ffast-math)."""
     if variant not in _LIBS:
         _LIBS[variant] = CLib(variant)
     return _LIBS[variant]
@@ -160,3 +184,64 @@ def peak_flops(seconds: float = 0.15) -> dict:
     out = subprocess.run([str(exe), str(seconds)], capture_output=True, text=True, check=True).stdout
     vals = dict(line.split("=") for line in out.split())
     return {k: float(v) for k, v in vals.items()}
+
+
+def for_lanes_loops() -> list:
+    """[(header, line, text)]: every per-lane loop (a ``FOR_LANES`` use) of the reference's headers."""
+    loops = []
+    for header in sorted(p for p in SRC.glob("*.h")):
+        for k, line in enumerate(header.read_text().splitlines(), 1):
+            if "FOR_LANES" in line and not line.lstrip().startswith("#"):
+                loops.append((header.name, k, line.strip()))
+    return loops
+
+
+_VEC_MSG = re.compile(r"^(?:.*/)?(?P<file>[\w.]+):(?P<line>\d+):\d+: optimized: loop vectorized using (?P<bytes>\d+) byte vectors")
+
+
+def vector_report(march: str = "native", extra_flags=()) -> dict:
+    """Which per-lane loops gcc vectorised, from its own report (``-fopt-info-vec-all``), float32 build.
+
+    Compiles ``jf_ref.c`` with ``base_flags(march)`` and ``extra_flags`` (any ``-march`` gcc knows: ``znver3``,
+    ``skylake-avx512``, ... cross-compile and report as well) and maps each
+    "loop vectorized using B byte vectors" line to the ``FOR_LANES`` loop it belongs to (gcc
+    names a loop by its header's line or its body's first line; a window of three lines that
+    stops at the next loop). Returns dict(march, flags, loops=[dict(header, line, text,
+    vector_bytes)], scalar=[the loops with vector_bytes 0], narrow=[loops vectorised at less
+    than the target's full width, 64 bytes on AVX-512 with the 512-bit preference, else 32]).
+    """
+    flags = base_flags(march) + list(extra_flags) + ["-fPIC", "-DJF_F32_ONLY"] + _libmvec_flags()
+    with tempfile.TemporaryDirectory() as tmp:
+        info = Path(tmp) / "vec.txt"
+        cmd = [compiler(), *flags, f"-fopt-info-vec-all={info}", "-c", "-o", str(Path(tmp) / "ref.o"),
+               str(SRC / "jf_ref.c")]
+        proc = subprocess.run(cmd, capture_output=True, text=True)
+        if proc.returncode:
+            raise RuntimeError(f"compiling the C reference failed: {' '.join(cmd)}\n{proc.stdout}{proc.stderr}")
+        found: dict = {}
+        for line in info.read_text().splitlines():
+            m = _VEC_MSG.match(line)
+            if m:
+                key = (m["file"], int(m["line"]))
+                found[key] = max(found.get(key, 0), int(m["bytes"]))
+    loops = for_lanes_loops()
+    full = 64 if "-mprefer-vector-width=512" in flags else 32
+    rows = []
+    for k, (header, line, text) in enumerate(loops):
+        nxt = loops[k + 1][1] if k + 1 < len(loops) and loops[k + 1][0] == header else line + 3
+        width = max((found.get((header, ln), 0) for ln in range(line, min(line + 3, nxt))), default=0)
+        rows.append(dict(header=header, line=line, text=text, vector_bytes=width))
+    return dict(march=march, flags=" ".join(flags), loops=rows, full_bytes=full,
+                scalar=[r for r in rows if r["vector_bytes"] == 0],
+                narrow=[r for r in rows if 0 < r["vector_bytes"] < full])
+
+
+def require_vectorized(report: dict) -> None:
+    """Raise (RuntimeError, naming each loop) when any per-lane loop of ``report`` stayed scalar."""
+    if report["scalar"]:
+        where = "\n".join(f"  {r['header']}:{r['line']}: {r['text']}" for r in report["scalar"])
+        raise RuntimeError(
+            f"the C reference is not native on this CPU: gcc left {len(report['scalar'])} of "
+            f"{len(report['loops'])} per-lane loops scalar under {report['flags']} (-fopt-info-vec-missed "
+            f"says why):\n{where}\nA ratio against it would not measure jaxflight against native code; "
+            "restructure those loops (benchmarks/c_reference/) before comparing.")

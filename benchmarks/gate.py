@@ -181,6 +181,22 @@ def check_gradient(baseline: float | None, threshold: float, rounds: int, log=pr
     return check_with_retry(ratio, baseline, threshold, rounds, log=log, name="gradient / forward")[0]
 
 
+def reference_is_native(log=print) -> bool:
+    """False (and says which loops, on stderr) when gcc left any per-lane loop of the C reference scalar."""
+    from . import c_ref
+
+    report = c_ref.vector_report()
+    try:
+        c_ref.require_vectorized(report)
+    except RuntimeError as err:
+        print(f"gate: refusing to compare: {err}", file=sys.stderr)
+        return False
+    widths = sorted({r["vector_bytes"] for r in report["loops"]})
+    log(f"gate: C reference native: {len(report['loops'])} per-lane loops vectorised ({'/'.join(map(str, widths))}"
+        f"-byte vectors; {report['flags']})")
+    return True
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog="python -m benchmarks gate", description=__doc__.split("\n\n")[0])
     ap.add_argument("--baseline", type=Path, default=BASELINE, help="baseline JSON (default: %(default)s)")
@@ -195,6 +211,8 @@ def main(argv=None) -> int:
     if unknown or "step" not in checks:
         ap.error(f"--checks {args.checks!r}: use a comma list of {', '.join(CHECKS)} including 'step'")
     t0 = time.perf_counter()
+    if not reference_is_native():
+        return 2
     first = {}
 
     def measure_ratio(rounds):

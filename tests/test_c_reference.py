@@ -101,6 +101,28 @@ def test_seed_cliff_variant_and_odd_sizes():
         assert _err(y, expected) < TOL["float64"], n
 
 
+@pytest.mark.parametrize("march", ["native", "znver3", "skylake-avx512"])
+def test_every_per_lane_loop_vectorizes(march):
+    """gcc's own report (-fopt-info-vec): no FOR_LANES loop stays scalar, on this CPU and on both CI kinds
+    (AMD EPYC znver3: AVX2; AVX-512 Xeon), each cross-compiled here; full-width vectors on the AVX2 one."""
+    report = c_ref.vector_report(march)
+    assert len(report["loops"]) >= 15
+    assert not report["scalar"], report["scalar"]
+    c_ref.require_vectorized(report)
+    if march == "znver3":
+        assert not report["narrow"] and report["full_bytes"] == 32
+
+
+def test_the_vectorization_check_can_fail():
+    report = c_ref.vector_report("znver3", extra_flags=["-fno-tree-loop-vectorize", "-fno-openmp-simd"])
+    assert len(report["scalar"]) == len(report["loops"])
+    with pytest.raises(RuntimeError, match="scalar"):
+        c_ref.require_vectorized(report)
+    # without -fno-trapping-math gcc 12 leaves the loops with a float comparison and a libmvec call scalar
+    report = c_ref.vector_report("znver3", extra_flags=["-ftrapping-math"])
+    assert report["scalar"]
+
+
 def test_bad_inputs_are_rejected():
     lib = c_ref.build("c")
     with pytest.raises(ValueError, match="integrator"):

@@ -24,7 +24,10 @@
  * Loops run over a block of BLOCK lanes held in structure-of-arrays buffers, one
  * simple loop per stage, so that gcc vectorises each of them; the loops that call
  * libm (atan2, exp, log) vectorise through glibc's libmvec: jf_ref.c declares the vector
- * variants that glibc's own headers declare only under -ffast-math.
+ * variants that glibc's own headers declare only under -ffast-math. Every FOR_LANES loop must
+ * vectorise on AVX2 and on AVX-512 (c_ref.vector_report reads gcc's -fopt-info-vec report, and the
+ * gate refuses a reference with a scalar one): no branches around a division, square root or
+ * libm call (compute on a safe argument, then select), no loads from *m inside a select.
  */
 
 #define CAT2(a, b) a##_##b
@@ -230,18 +233,19 @@ static void DERIV(const PREP *m, REAL y[13][BLOCK], REAL dy[13][BLOCK], int nb)
         REAL sigma = rh * inv_rho_sl;
         REAL lapse = EXP(thrust_lapse * LOG(sigma > 0 ? sigma : 1));
         F[0][i] = sigma > 0 ? thrust * lapse : 0;
+        F[1][i] = 0; F[2][i] = 0; M[0][i] = 0; M[1][i] = 0; M[2][i] = 0;
     }
     if (prop_thrust > 0) {
         FOR_LANES { /* propeller: soft minimum of the static thrust and eta P / u */
             REAL ratio = (vb[0][i] > 0 ? vb[0][i] : 0) * prop_inv_v0;
-            REAL rn = ratio > 0 ? EXP(prop_n * LOG(ratio > 0 ? ratio : 1)) : 0;
+            REAL rn = EXP(prop_n * LOG(ratio > 0 ? ratio : 1));
+            rn = ratio > 0 ? rn : 0;
             REAL shape = EXP(-LOG(1 + rn) / prop_n);
             REAL sigma = rho[i] * inv_rho_sl;
             REAL lapse = EXP(thrust_lapse * LOG(sigma > 0 ? sigma : 1));
             F[0][i] += sigma > 0 ? prop_thrust * shape * lapse : 0;
         }
     }
-    FOR_LANES { F[1][i] = 0; F[2][i] = 0; M[0][i] = 0; M[1][i] = 0; M[2][i] = 0; }
 
     for (int e = 0; e < m->n_el; e++) {
         const REAL rx = m->r[e][0], ry = m->r[e][1], rz = m->r[e][2];
@@ -262,7 +266,8 @@ static void DERIV(const PREP *m, REAL y[13][BLOCK], REAL dy[13][BLOCK], int nb)
             }
         }
         FOR_LANES { /* libm */
-            alpha[i] = (vn[i] == 0 && vc[i] == 0) ? 0 : ATAN2(-vn[i], vc[i]) * deg;
+            REAL at = ATAN2(-vn[i], vc[i]) * deg;
+            alpha[i] = ((vn[i] == 0) & (vc[i] == 0)) ? 0 : at;
         }
         const int sym = m->symmetric[e], nk = m->nk[e];
         const REAL lo = m->lo[e], hi = m->hi[e], omk = m->omk[e], al0 = m->alpha0[e];
@@ -292,7 +297,8 @@ static void DERIV(const PREP *m, REAL y[13][BLOCK], REAL dy[13][BLOCK], int nb)
             REAL lift_c = (sym && al < 0) ? -cl[i] : cl[i], drag_c = cd[i] + induced * cl[i] * cl[i];
             REAL un = vn[i], uc = vc[i];
             REAL hyp2 = un * un + uc * uc;
-            REAL ih = hyp2 > 0 ? 1 / SQRT(hyp2) : 0;
+            REAL ih = 1 / SQRT(hyp2 > 0 ? hyp2 : 1);
+            ih = hyp2 > 0 ? ih : 0;
             REAL sa = -un * ih, ca = hyp2 > 0 ? uc * ih : 1;
             REAL beyond = x - hi > lo - x ? x - hi : lo - x;
             REAL u = beyond * inv_blend;
@@ -300,20 +306,20 @@ static void DERIV(const PREP *m, REAL y[13][BLOCK], REAL dy[13][BLOCK], int nb)
             REAL w = u * u * (3 - 2 * u);
             lift_c = (1 - w) * lift_c + w * (cd90 * sa * ca);
             drag_c = (1 - w) * drag_c + w * (cd0p + cd90 * sa * sa);
-            if (cliff) {
-                lift_c = beyond > 0 ? 0 : lift_c;
-                drag_c = beyond > 0 ? (REAL)0.5 : drag_c;
-            }
+            const int cut = cliff & (beyond > 0);
+            lift_c = cut ? 0 : lift_c;
+            drag_c = cut ? (REAL)0.5 : drag_c;
             REAL a = v[0][i], b = v[1][i], c = v[2][i];
             REAL v2 = a * a + b * b + c * c;
             int felt = v2 > tiny;
-            REAL inv_speed = felt ? 1 / SQRT(v2) : 1;
+            REAL inv_speed = 1 / SQRT(felt ? v2 : 1);
             REAL dx = -a * inv_speed, dy_ = -b * inv_speed, dz = -c * inv_speed;
             REAL nd = nx * dx + ny * dy_ + nz * dz;
             REAL lx = nx - nd * dx, ly = ny - nd * dy_, lz = nz - nd * dz;
             int has_lift = v2 - un * un > tiny;
             REAL len2 = lx * lx + ly * ly + lz * lz;
-            REAL il = has_lift ? 1 / SQRT(has_lift ? len2 : 1) : 0;
+            REAL il = 1 / SQRT(has_lift ? len2 : 1);
+            il = has_lift ? il : 0;
             REAL qs = felt ? qsa * rho[i] * v2 : 0;
             REAL fl = qs * lift_c * il, fd = qs * drag_c;
             REAL fx = fl * lx + fd * dx, fy = fl * ly + fd * dy_, fz = fl * lz + fd * dz;

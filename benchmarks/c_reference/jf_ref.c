@@ -62,6 +62,7 @@ int jf_fast_math(void)
 #undef SQRT
 #undef FABS
 
+#ifndef JF_F32_ONLY /* the vectorisation report (c_ref.vector_report) reads the float32 loops alone */
 #define REAL double
 #define SFX f64
 #define ATAN2 atan2
@@ -70,3 +71,4 @@ int jf_fast_math(void)
 #define SQRT sqrt
 #define FABS fabs
 #include "jf_model.h"
+#endif
