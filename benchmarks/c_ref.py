@@ -115,15 +115,16 @@ class CLib:
             fn = getattr(self._lib, f"jf_rollout_{sfx}")
             fn.argtypes = [dp, dp, ctypes.POINTER(real), ctypes.c_long, ctypes.c_long, ctypes.c_double, ctypes.c_int]
             fn.restype = None
+            fn = getattr(self._lib, f"jf_rollout_lanes_{sfx}")
+            fn.argtypes = [dp, ctypes.POINTER(real), ctypes.POINTER(real), ctypes.c_long, ctypes.c_long,
+                           ctypes.c_double, ctypes.c_int]
+            fn.restype = None
         self.block = self._lib.jf_block()
         self.fast_math = bool(self._lib.jf_fast_math())
 
     def rollout(self, params: np.ndarray, controls, y: np.ndarray, steps: int, dt: float, integrator: str = "euler"):
         """Advance ``y`` ((13, N) C-contiguous float32 or float64) by ``steps`` steps, in place."""
-        if integrator not in ("euler", "rk4"):
-            raise ValueError(f"integrator must be 'euler' or 'rk4', got {integrator!r}")
-        if y.ndim != 2 or y.shape[0] != 13 or not y.flags.c_contiguous or y.dtype not in (np.float32, np.float64):
-            raise ValueError(f"y must be a C-contiguous (13, N) float32/float64 array, got {y.shape} {y.dtype}")
+        self._check(y, integrator)
         u = np.array([float(controls.get(k, 0.0)) for k in CONTROL_ORDER]) if isinstance(controls, dict) else \
             np.asarray(controls, np.float64)
         p = np.ascontiguousarray(params, np.float64)
@@ -133,6 +134,41 @@ class CLib:
             p.ctypes.data_as(dp), u.ctypes.data_as(dp), y.ctypes.data_as(ctypes.POINTER(real)),
             y.shape[1], int(steps), float(dt), int(integrator == "rk4"))
         return y
+
+
+    def rollout_lanes(self, params: np.ndarray, controls, y: np.ndarray, steps: int, dt: float,
+                      integrator: str = "euler"):
+        """``rollout`` with each lane's own controls: ``controls`` a (5, N) array (rows in
+        ``CONTROL_ORDER``) or a dict of (N,) arrays / scalars (missing: 0). Clipped in the step."""
+        self._check(y, integrator)
+        controls = lane_controls(controls, y.shape[1], y.dtype)
+        p = np.ascontiguousarray(params, np.float64)
+        sfx, real = ("f32", ctypes.c_float) if y.dtype == np.float32 else ("f64", ctypes.c_double)
+        getattr(self._lib, f"jf_rollout_lanes_{sfx}")(
+            p.ctypes.data_as(ctypes.POINTER(ctypes.c_double)), controls.ctypes.data_as(ctypes.POINTER(real)),
+            y.ctypes.data_as(ctypes.POINTER(real)), y.shape[1], int(steps), float(dt), int(integrator == "rk4"))
+        return y
+
+    @staticmethod
+    def _check(y: np.ndarray, integrator: str):
+        if integrator not in ("euler", "rk4"):
+            raise ValueError(f"integrator must be 'euler' or 'rk4', got {integrator!r}")
+        if y.ndim != 2 or y.shape[0] != 13 or not y.flags.c_contiguous or y.dtype not in (np.float32, np.float64):
+            raise ValueError(f"y must be a C-contiguous (13, N) float32/float64 array, got {y.shape} {y.dtype}")
+
+
+def lane_controls(controls, n: int, dtype=np.float32) -> np.ndarray:
+    """(5, n) C-contiguous rows (``CONTROL_ORDER``) from a (5, n) array or a dict of (n,) arrays / scalars."""
+    if isinstance(controls, dict):
+        unknown = sorted(set(controls) - set(CONTROL_ORDER))
+        if unknown:
+            raise ValueError(f"unknown controls {unknown}; expected some of {CONTROL_ORDER}")
+        rows = [np.broadcast_to(np.asarray(controls.get(k, 0.0), np.float64), (n,)) for k in CONTROL_ORDER]
+        return np.ascontiguousarray(np.stack(rows), dtype)
+    out = np.ascontiguousarray(controls, dtype)
+    if out.shape != (5, n):
+        raise ValueError(f"per-lane controls must be (5, {n}) rows {CONTROL_ORDER}, got {out.shape}")
+    return out
 
 
 _LIBS: dict = {}
@@ -186,12 +222,15 @@ def peak_flops(seconds: float = 0.15) -> dict:
     return {k: float(v) for k, v in vals.items()}
 
 
+_LOOP = re.compile(r"(^\s*|\)\s*)FOR_LANES\s*\{")  # a use, not the #define or a comment
+
+
 def for_lanes_loops() -> list:
     """[(header, line, text)]: every per-lane loop (a ``FOR_LANES`` use) of the reference's headers."""
     loops = []
     for header in sorted(p for p in SRC.glob("*.h")):
         for k, line in enumerate(header.read_text().splitlines(), 1):
-            if "FOR_LANES" in line and not line.lstrip().startswith("#"):
+            if _LOOP.search(line):
                 loops.append((header.name, k, line.strip()))
     return loops
 

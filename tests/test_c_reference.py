@@ -101,6 +101,49 @@ def test_seed_cliff_variant_and_odd_sizes():
         assert _err(y, expected) < TOL["float64"], n
 
 
+def _lane_controls(seed: int, n: int = N) -> dict:
+    """Each lane its own controls, a fifth of them beyond the clip limits."""
+    rng = np.random.default_rng(100 + seed)
+    wide = rng.uniform(size=n) < 0.2
+    draw = lambda lo, hi: np.where(wide, rng.uniform(2 * lo - hi, 2 * hi - lo, n), rng.uniform(lo, hi, n))  # noqa: E731
+    return {"throttle": draw(0.0, 1.0), "aileron": draw(-1.0, 1.0), "elevator": draw(-1.0, 1.0),
+            "rudder": draw(-1.0, 1.0), "flap": draw(-1.0, 1.0)}
+
+
+@pytest.mark.parametrize("integrator", ["euler", "rk4"])
+@pytest.mark.parametrize("wide", [True, False])
+def test_per_lane_controls_match_numpy(integrator, wide):
+    """Per-lane controls (mode a): the flap blend, the incidence turn and the thrust per lane in the step."""
+    aircraft = jf.bourg()
+    state = _lanes(11 + wide, wide=wide)
+    controls = _lane_controls(int(wide))
+    steps = STEPS if integrator == "euler" else STEPS // 3
+    expected = _numpy_rows(aircraft, state, controls, integrator, steps)
+    assert np.all(np.isfinite(expected))
+    lib = c_ref.build("c")
+    for dtype in (np.float64, np.float32):
+        y = c_ref.state_rows(state, dtype)
+        lib.rollout_lanes(c_ref.pack(aircraft), controls, y, steps, DT, integrator)
+        assert _err(y, expected) < TOL[np.dtype(dtype).name], dtype
+    # and the per-lane blend matters: the lanes' own controls against the shared first lane's
+    shared = _numpy_rows(aircraft, state, {k: v[0] for k, v in controls.items()}, integrator, steps)
+    assert _err(shared, expected) > 100 * TOL["float32"]
+
+
+def test_per_lane_controls_equal_to_shared_ones_fly_the_shared_step():
+    aircraft = jf.bourg("seed")  # the seed's fin turns with the rudder: the per-lane axes path
+    state = _lanes(5, wide=True)
+    lib = c_ref.build("c")
+    y_shared, y_lanes = c_ref.state_rows(state, np.float64), c_ref.state_rows(state, np.float64)
+    lib.rollout(c_ref.pack(aircraft), CONTROLS[1], y_shared, 100, DT, "euler")
+    lib.rollout_lanes(c_ref.pack(aircraft), CONTROLS[1], y_lanes, 100, DT, "euler")
+    assert _err(y_lanes, y_shared) < TOL["float64"]
+    with pytest.raises(ValueError, match="per-lane controls"):
+        lib.rollout_lanes(c_ref.pack(aircraft), np.zeros((5, 3)), y_lanes, 1, DT, "euler")
+    with pytest.raises(ValueError, match="unknown controls"):
+        lib.rollout_lanes(c_ref.pack(aircraft), {"thrust": 1.0}, y_lanes, 1, DT, "euler")
+
+
 @pytest.mark.parametrize("march", ["native", "znver3", "skylake-avx512"])
 def test_every_per_lane_loop_vectorizes(march):
     """gcc's own report (-fopt-info-vec): no FOR_LANES loop stays scalar, on this CPU and on both CI kinds

@@ -37,6 +37,11 @@
 #define STEP_BLOCK CAT(step_block, SFX)
 #define PREPARE CAT(prepare, SFX)
 #define ROLLOUT CAT(jf_rollout, SFX)
+#define DERIV_IMPL CAT(deriv_impl, SFX)
+#define DERIV_LANES CAT(deriv_lanes, SFX)
+#define DERIV_ANY CAT(deriv_any, SFX)
+#define PREPARE_LANES CAT(prepare_lanes, SFX)
+#define ROLLOUT_LANES CAT(jf_rollout_lanes, SFX)
 
 typedef struct {
     int n_el;                  /* elements with area > 0 */
@@ -54,6 +59,12 @@ typedef struct {
     REAL knot[JF_MAX_EL][JF_MAX_K];
     REAL cl0[JF_MAX_EL], cd0[JF_MAX_EL];               /* values at the first knot */
     REAL dcl[JF_MAX_EL][JF_MAX_K], dcd[JF_MAX_EL][JF_MAX_K]; /* slope changes at knots 0..K-2 */
+    /* per-lane controls (PREPARE_LANES; the fields above then hold the neutral controls' values) */
+    REAL max_thrust, static_thrust, throttle_exponent;
+    int turns[JF_MAX_EL], blends[JF_MAX_EL];   /* any incidence / deflection mix */
+    REAL imix[JF_MAX_EL][4], dmix[JF_MAX_EL][4];
+    REAL cl0_d[JF_MAX_EL][2], cd0_d[JF_MAX_EL][2], alpha0_d[JF_MAX_EL][2]; /* down - neutral, up - neutral */
+    REAL dcl_d[JF_MAX_EL][2][JF_MAX_K], dcd_d[JF_MAX_EL][2][JF_MAX_K];
 } PREP;
 
 /* Unpack the flat parameter vector (layout: jf_ref.c) and bake in the controls. */
@@ -171,13 +182,89 @@ static void PREPARE(const double *p, const double *controls, PREP *m)
     m->n_el = e;
 }
 
+/* The tables' value at x_ref as PREPARE reads it (the last segment holding it; else the first knot's). */
+static double CAT(value_at, SFX)(const double *kn, const double *row, int nk, double x_ref)
+{
+    double out = row[0];
+    for (int k = 0; k < nk - 1; k++)
+        if (x_ref >= kn[k] && x_ref <= kn[k + 1])
+            out = row[k] + (row[k + 1] - row[k]) * (x_ref - kn[k]) / (kn[k + 1] - kn[k]);
+    return out;
+}
+
+/* PREPARE for per-lane controls: the neutral controls' axes, tables and lifting line, plus each
+ * element's control mixes and the down / up table rows as differences from the neutral one (the
+ * tables are linear in the rows, so a lane's blend is neutral + max(d, 0) down + max(-d, 0) up). */
+static void PREPARE_LANES(const double *p, PREP *m)
+{
+    const double zero[5] = {0, 0, 0, 0, 0};
+    PREPARE(p, zero, m);
+    int n_all = (int)p[0], kmax = (int)p[1];
+    m->max_thrust = (REAL)p[3];
+    const double *h = p + 24 + 4 * JF_ISA_LAYERS;
+    double power = h[4], eta = h[5], t_static = h[6];
+    m->static_thrust = power > 0.0 && t_static > 0.0 && eta > 0.0 ? (REAL)t_static : 0;
+    m->throttle_exponent = (REAL)h[7];
+    const double *el = h + 10;
+    int stride = JF_EL_HEADER + 7 * kmax;
+    int e = 0;
+    for (int a = 0; a < n_all; a++, el += stride) {
+        if (el[5] == 0.0) continue;
+        int nk = (int)el[19], any_d = 0, any_i = 0;
+        for (int j = 0; j < 4; j++) {
+            m->dmix[e][j] = (REAL)el[6 + j];
+            m->imix[e][j] = (REAL)el[10 + j];
+            any_d |= el[6 + j] != 0.0;
+            any_i |= el[10 + j] != 0.0;
+        }
+        m->blends[e] = any_d;
+        m->turns[e] = any_i;
+        const double *kn = el + JF_EL_HEADER, *cl = kn + kmax, *cd = cl + 3 * kmax;
+        double aspect = el[21], x_ref = el[23];
+        double a0 = 0.0;
+        if (aspect > 0.0) {
+            int seg = 0;
+            for (int k = 0; k < nk - 1; k++)
+                if (x_ref >= kn[k]) seg = k;
+            a0 = (cl[seg + 1] - cl[seg]) / (kn[seg + 1] - kn[seg]);
+        }
+        for (int r = 0; r < 2; r++) { /* r = 0: down row, 1: up row, as differences from the neutral row */
+            double vl[JF_MAX_K], vd[JF_MAX_K];
+            for (int k = 0; k < nk; k++) {
+                vl[k] = cl[(1 + r) * kmax + k] - cl[k];
+                vd[k] = cd[(1 + r) * kmax + k] - cd[k];
+            }
+            m->cl0_d[e][r] = (REAL)vl[0];
+            m->cd0_d[e][r] = (REAL)vd[0];
+            m->alpha0_d[e][r] = aspect > 0.0 && a0 > 0.0 && !m->symmetric[e] ?
+                (REAL)(-CAT(value_at, SFX)(kn, vl, nk, x_ref) / a0) : 0;
+            double sl_prev = 0.0, sd_prev = 0.0;
+            for (int k = 0; k < nk - 1; k++) {
+                double w = kn[k + 1] - kn[k];
+                double sl = (vl[k + 1] - vl[k]) / w, sdd = (vd[k + 1] - vd[k]) / w;
+                m->dcl_d[e][r][k] = (REAL)(sl - sl_prev);
+                m->dcd_d[e][r][k] = (REAL)(sdd - sd_prev);
+                sl_prev = sl;
+                sd_prev = sdd;
+            }
+        }
+        e++;
+    }
+}
+
 #define FOR_LANES _Pragma("omp simd") for (int i = 0; i < nb; i++)
 
-/* y, dy: 13 rows of BLOCK lanes (position, velocity world; quaternion; omega body). */
-static void DERIV(const PREP *m, REAL y[13][BLOCK], REAL dy[13][BLOCK], int nb)
+/* y, dy: 13 rows of BLOCK lanes (position, velocity world; quaternion; omega body).
+ * lanes = 0: the controls baked into *m by PREPARE. lanes = 1: u holds each lane's controls
+ * (throttle, aileron, elevator, rudder, flap; clipped here) and the flap-table blend, the element
+ * axes' rotation by the incidence controls and the thrust are computed per lane (PREPARE_LANES).
+ * Always inlined into the two wrappers below, where `lanes` is a constant. */
+static inline __attribute__((always_inline)) void DERIV_IMPL(const PREP *m, const REAL u[5][BLOCK], REAL y[13][BLOCK],
+                                                             REAL dy[13][BLOCK], int nb, const int lanes)
 {
     REAL R[9][BLOCK], vb[3][BLOCK], F[3][BLOCK], M[3][BLOCK], rho[BLOCK], expo[BLOCK], p0[BLOCK];
     REAL v[3][BLOCK], vn[BLOCK], vc[BLOCK], alpha[BLOCK], xc[BLOCK], xe[BLOCK], cl[BLOCK], cd[BLOCK];
+    REAL thr[BLOCK], sf[4][BLOCK], nrm[3][BLOCK], down[BLOCK], up[BLOCK];
     const REAL deg = (REAL)57.29577951308232, tiny = (REAL)1e-12;
 
     FOR_LANES {
@@ -190,6 +277,16 @@ static void DERIV(const PREP *m, REAL y[13][BLOCK], REAL dy[13][BLOCK], int nb)
         vb[1][i] = R[1][i] * wx + R[4][i] * wy + R[7][i] * wz;
         vb[2][i] = R[2][i] * wx + R[5][i] * wy + R[8][i] * wz;
     }
+    if (lanes) {
+        FOR_LANES { /* clip the controls: throttle to [0, 1], surfaces to [-1, 1] */
+            REAL t = u[0][i];
+            thr[i] = t < 0 ? 0 : t > 1 ? 1 : t;
+            for (int j = 0; j < 4; j++) {
+                REAL s = u[1 + j][i];
+                sf[j][i] = s < -1 ? -1 : s > 1 ? 1 : s;
+            }
+        }
+    }
     /* Constants in locals: gcc does not if-convert several selects loading from *m (then the loop stays scalar). */
     REAL ib[JF_ISA_LAYERS], it[JF_ISA_LAYERS], ip[JF_ISA_LAYERS], il[JF_ISA_LAYERS], ig[JF_ISA_LAYERS], ii[JF_ISA_LAYERS];
     for (int k = 0; k < JF_ISA_LAYERS; k++) {
@@ -199,6 +296,7 @@ static void DERIV(const PREP *m, REAL y[13][BLOCK], REAL dy[13][BLOCK], int nb)
     const REAL earth = m->earth_radius, g_over_r = m->isa_g_over_r, gas = m->isa_gas;
     const REAL inv_rho_sl = 1 / m->rho_sl, thrust = m->thrust, thrust_lapse = m->thrust_lapse;
     const REAL prop_thrust = m->prop_thrust, prop_inv_v0 = m->prop_inv_v0, prop_n = m->prop_n;
+    const REAL t_max = m->max_thrust, t_static = m->static_thrust, gamma = m->throttle_exponent;
     FOR_LANES {
         /* ISA: geopotential altitude, layer by comparisons, pressure exponent. */
         REAL hgt = y[2][i];
@@ -220,7 +318,7 @@ static void DERIV(const PREP *m, REAL y[13][BLOCK], REAL dy[13][BLOCK], int nb)
         REAL dh = hg - base;
         REAL ratio = 1 + lapse * dh / t0;
         alpha[i] = ratio > (REAL)1e-6 ? ratio : (REAL)1e-6; /* the log's argument (1 when isothermal) */
-        /* p = p_b exp(a + b log ratio): isothermal a = -g/(R T_b) dh, b = 0; else a = 0, b = -g/(R L). */
+        /* p = p_b exp(a + b log ratio): isothermal a = -g/(R L) dh, b = 0; else a = 0, b = -g/(R L). */
         expo[i] = -g_over_r * gm * dh / t0;
         xc[i] = ginv;
         p0[i] = pb;
@@ -232,18 +330,24 @@ static void DERIV(const PREP *m, REAL y[13][BLOCK], REAL dy[13][BLOCK], int nb)
         rho[i] = rh;
         REAL sigma = rh * inv_rho_sl;
         REAL lapse = EXP(thrust_lapse * LOG(sigma > 0 ? sigma : 1));
-        F[0][i] = sigma > 0 ? thrust * lapse : 0;
+        lapse = sigma > 0 ? lapse : 0;
+        p0[i] = lapse;
+        F[0][i] = (lanes ? thr[i] * t_max : thrust) * lapse;
         F[1][i] = 0; F[2][i] = 0; M[0][i] = 0; M[1][i] = 0; M[2][i] = 0;
     }
-    if (prop_thrust > 0) {
-        FOR_LANES { /* propeller: soft minimum of the static thrust and eta P / u */
+    if (lanes ? t_static > 0 : prop_thrust > 0) {
+        FOR_LANES { /* propeller: soft minimum of the static thrust and eta P / u; throttle^gamma T_s */
             REAL ratio = (vb[0][i] > 0 ? vb[0][i] : 0) * prop_inv_v0;
             REAL rn = EXP(prop_n * LOG(ratio > 0 ? ratio : 1));
             rn = ratio > 0 ? rn : 0;
             REAL shape = EXP(-LOG(1 + rn) / prop_n);
-            REAL sigma = rho[i] * inv_rho_sl;
-            REAL lapse = EXP(thrust_lapse * LOG(sigma > 0 ? sigma : 1));
-            F[0][i] += sigma > 0 ? prop_thrust * shape * lapse : 0;
+            REAL tp = prop_thrust;
+            if (lanes) {
+                REAL t = thr[i];
+                tp = EXP(gamma * LOG(t > 0 ? t : 1)) * t_static;
+                tp = t > 0 ? tp : 0;
+            }
+            F[0][i] += tp * shape * p0[i];
         }
     }
 
@@ -251,12 +355,35 @@ static void DERIV(const PREP *m, REAL y[13][BLOCK], REAL dy[13][BLOCK], int nb)
         const REAL rx = m->r[e][0], ry = m->r[e][1], rz = m->r[e][2];
         const REAL nx = m->n[e][0], ny = m->n[e][1], nz = m->n[e][2];
         const REAL cx = m->c[e][0], cy = m->c[e][1], cz = m->c[e][2];
-        FOR_LANES {
-            REAL p = y[10][i], q = y[11][i], r = y[12][i];
-            REAL a = vb[0][i] + (q * rz - r * ry), b = vb[1][i] + (r * rx - p * rz), c = vb[2][i] + (p * ry - q * rx);
-            v[0][i] = a; v[1][i] = b; v[2][i] = c;
-            vn[i] = a * nx + b * ny + c * nz;
-            vc[i] = a * cx + b * cy + c * cz;
+        const int turns = lanes && m->turns[e], blends = lanes && m->blends[e];
+        if (turns) {
+            const REAL m0 = m->imix[e][0], m1 = m->imix[e][1], m2 = m->imix[e][2], m3 = m->imix[e][3];
+            /* libm: the normal and chord turned by the incidence controls, n0 cos t + c0 sin t. sin and cos
+             * in two loops: in one, gcc fuses them into a sincos that has no vector variant. */
+            FOR_LANES {
+                REAL t = m0 * sf[0][i] + m1 * sf[1][i] + m2 * sf[2][i] + m3 * sf[3][i];
+                xc[i] = t;
+                xe[i] = SIN(t);
+            }
+            FOR_LANES {
+                REAL st = xe[i], ct = COS(xc[i]);
+                REAL p = y[10][i], q = y[11][i], r = y[12][i];
+                REAL a = vb[0][i] + (q * rz - r * ry), b = vb[1][i] + (r * rx - p * rz), c = vb[2][i] + (p * ry - q * rx);
+                v[0][i] = a; v[1][i] = b; v[2][i] = c;
+                REAL ex = nx * ct + cx * st, ey = ny * ct + cy * st, ez = nz * ct + cz * st;
+                REAL fx = cx * ct - nx * st, fy = cy * ct - ny * st, fz = cz * ct - nz * st;
+                nrm[0][i] = ex; nrm[1][i] = ey; nrm[2][i] = ez;
+                vn[i] = a * ex + b * ey + c * ez;
+                vc[i] = a * fx + b * fy + c * fz;
+            }
+        } else {
+            FOR_LANES {
+                REAL p = y[10][i], q = y[11][i], r = y[12][i];
+                REAL a = vb[0][i] + (q * rz - r * ry), b = vb[1][i] + (r * rx - p * rz), c = vb[2][i] + (p * ry - q * rx);
+                v[0][i] = a; v[1][i] = b; v[2][i] = c;
+                vn[i] = a * nx + b * ny + c * nz;
+                vc[i] = a * cx + b * cy + c * cz;
+            }
         }
         if (m->seed_angle) {
             FOR_LANES { /* the seed's asin(d . n): the flow angle against its component normal to n */
@@ -271,22 +398,53 @@ static void DERIV(const PREP *m, REAL y[13][BLOCK], REAL dy[13][BLOCK], int nb)
         }
         const int sym = m->symmetric[e], nk = m->nk[e];
         const REAL lo = m->lo[e], hi = m->hi[e], omk = m->omk[e], al0 = m->alpha0[e];
-        FOR_LANES {
-            REAL x = sym ? FABS(alpha[i]) : alpha[i];
-            x = x - omk * (x - al0);
-            xe[i] = x;
-            x = x < lo ? lo : x > hi ? hi : x;
-            xc[i] = x;
-            cl[i] = m->cl0[e];
-            cd[i] = m->cd0[e];
-        }
-        for (int k = 0; k < nk - 1; k++) {
-            const REAL xk = m->knot[e][k], sl = m->dcl[e][k], sd = m->dcd[e][k];
+        const REAL cl0 = m->cl0[e], cd0 = m->cd0[e];
+        if (blends) { /* per-lane deflection: blend the down / up rows' ramp sums in by max(+-d, 0) */
+            const REAL d0 = m->dmix[e][0], d1 = m->dmix[e][1], d2 = m->dmix[e][2], d3 = m->dmix[e][3];
+            const REAL a0d = m->alpha0_d[e][0], a0u = m->alpha0_d[e][1];
+            const REAL cl0d = m->cl0_d[e][0], cl0u = m->cl0_d[e][1], cd0d = m->cd0_d[e][0], cd0u = m->cd0_d[e][1];
             FOR_LANES {
-                REAL t = xc[i] - xk;
-                t = t > 0 ? t : 0;
-                cl[i] += sl * t;
-                cd[i] += sd * t;
+                REAL d = d0 * sf[0][i] + d1 * sf[1][i] + d2 * sf[2][i] + d3 * sf[3][i];
+                d = d < -1 ? -1 : d > 1 ? 1 : d;
+                REAL dn = d > 0 ? d : 0, dp = d < 0 ? -d : 0;
+                down[i] = dn; up[i] = dp;
+                REAL a0l = al0 + dn * a0d + dp * a0u;
+                REAL x = sym ? FABS(alpha[i]) : alpha[i];
+                x = x - omk * (x - a0l);
+                xe[i] = x;
+                x = x < lo ? lo : x > hi ? hi : x;
+                xc[i] = x;
+                cl[i] = cl0 + dn * cl0d + dp * cl0u;
+                cd[i] = cd0 + dn * cd0d + dp * cd0u;
+            }
+            for (int k = 0; k < nk - 1; k++) {
+                const REAL xk = m->knot[e][k], sl = m->dcl[e][k], sd = m->dcd[e][k];
+                const REAL sld = m->dcl_d[e][0][k], slu = m->dcl_d[e][1][k], sdd = m->dcd_d[e][0][k], sdu = m->dcd_d[e][1][k];
+                FOR_LANES {
+                    REAL t = xc[i] - xk;
+                    t = t > 0 ? t : 0;
+                    cl[i] += (sl + down[i] * sld + up[i] * slu) * t;
+                    cd[i] += (sd + down[i] * sdd + up[i] * sdu) * t;
+                }
+            }
+        } else {
+            FOR_LANES {
+                REAL x = sym ? FABS(alpha[i]) : alpha[i];
+                x = x - omk * (x - al0);
+                xe[i] = x;
+                x = x < lo ? lo : x > hi ? hi : x;
+                xc[i] = x;
+                cl[i] = cl0;
+                cd[i] = cd0;
+            }
+            for (int k = 0; k < nk - 1; k++) {
+                const REAL xk = m->knot[e][k], sl = m->dcl[e][k], sd = m->dcd[e][k];
+                FOR_LANES {
+                    REAL t = xc[i] - xk;
+                    t = t > 0 ? t : 0;
+                    cl[i] += sl * t;
+                    cd[i] += sd * t;
+                }
             }
         }
         const REAL cd90 = m->cd90[e], cd0p = m->cd0p[e], inv_blend = m->inv_blend[e], qsa = (REAL)0.5 * m->area[e];
@@ -301,21 +459,22 @@ static void DERIV(const PREP *m, REAL y[13][BLOCK], REAL dy[13][BLOCK], int nb)
             ih = hyp2 > 0 ? ih : 0;
             REAL sa = -un * ih, ca = hyp2 > 0 ? uc * ih : 1;
             REAL beyond = x - hi > lo - x ? x - hi : lo - x;
-            REAL u = beyond * inv_blend;
-            u = u < 0 ? 0 : u > 1 ? 1 : u;
-            REAL w = u * u * (3 - 2 * u);
+            REAL w = beyond * inv_blend;
+            w = w < 0 ? 0 : w > 1 ? 1 : w;
+            w = w * w * (3 - 2 * w);
             lift_c = (1 - w) * lift_c + w * (cd90 * sa * ca);
             drag_c = (1 - w) * drag_c + w * (cd0p + cd90 * sa * sa);
             const int cut = cliff & (beyond > 0);
             lift_c = cut ? 0 : lift_c;
             drag_c = cut ? (REAL)0.5 : drag_c;
+            REAL ex = turns ? nrm[0][i] : nx, ey = turns ? nrm[1][i] : ny, ez = turns ? nrm[2][i] : nz;
             REAL a = v[0][i], b = v[1][i], c = v[2][i];
             REAL v2 = a * a + b * b + c * c;
             int felt = v2 > tiny;
             REAL inv_speed = 1 / SQRT(felt ? v2 : 1);
             REAL dx = -a * inv_speed, dy_ = -b * inv_speed, dz = -c * inv_speed;
-            REAL nd = nx * dx + ny * dy_ + nz * dz;
-            REAL lx = nx - nd * dx, ly = ny - nd * dy_, lz = nz - nd * dz;
+            REAL nd = ex * dx + ey * dy_ + ez * dz;
+            REAL lx = ex - nd * dx, ly = ey - nd * dy_, lz = ez - nd * dz;
             int has_lift = v2 - un * un > tiny;
             REAL len2 = lx * lx + ly * ly + lz * lz;
             REAL il = 1 / SQRT(has_lift ? len2 : 1);
@@ -352,22 +511,40 @@ static void DERIV(const PREP *m, REAL y[13][BLOCK], REAL dy[13][BLOCK], int nb)
     }
 }
 
-static void STEP_BLOCK(const PREP *m, REAL y[13][BLOCK], int nb, REAL dt, int rk4)
+static void DERIV(const PREP *m, REAL y[13][BLOCK], REAL dy[13][BLOCK], int nb)
+{
+    DERIV_IMPL(m, 0, y, dy, nb, 0);
+}
+
+static void DERIV_LANES(const PREP *m, const REAL u[5][BLOCK], REAL y[13][BLOCK], REAL dy[13][BLOCK], int nb)
+{
+    DERIV_IMPL(m, u, y, dy, nb, 1);
+}
+
+/* One state derivative: shared controls (u == 0) or per-lane ones. */
+static inline void DERIV_ANY(const PREP *m, const REAL u[5][BLOCK], REAL y[13][BLOCK], REAL dy[13][BLOCK], int nb)
+{
+    if (u) DERIV_LANES(m, u, y, dy, nb);
+    else DERIV(m, y, dy, nb);
+}
+
+/* One Euler or RK4 step of a block, the quaternion renormalised; u: per-lane controls or 0 (shared). */
+static void STEP_BLOCK(const PREP *m, const REAL u[5][BLOCK], REAL y[13][BLOCK], int nb, REAL dt, int rk4)
 {
     REAL k[13][BLOCK];
     if (!rk4) {
-        DERIV(m, y, k, nb);
+        DERIV_ANY(m, u, y, k, nb);
         for (int j = 0; j < 13; j++) FOR_LANES { y[j][i] += dt * k[j][i]; }
     } else {
         REAL t[13][BLOCK], acc[13][BLOCK];
         const REAL h = dt / 2;
-        DERIV(m, y, k, nb);
+        DERIV_ANY(m, u, y, k, nb);
         for (int j = 0; j < 13; j++) FOR_LANES { acc[j][i] = k[j][i]; t[j][i] = y[j][i] + h * k[j][i]; }
-        DERIV(m, t, k, nb);
+        DERIV_ANY(m, u, t, k, nb);
         for (int j = 0; j < 13; j++) FOR_LANES { acc[j][i] += 2 * k[j][i]; t[j][i] = y[j][i] + h * k[j][i]; }
-        DERIV(m, t, k, nb);
+        DERIV_ANY(m, u, t, k, nb);
         for (int j = 0; j < 13; j++) FOR_LANES { acc[j][i] += 2 * k[j][i]; t[j][i] = y[j][i] + dt * k[j][i]; }
-        DERIV(m, t, k, nb);
+        DERIV_ANY(m, u, t, k, nb);
         const REAL s = dt / 6;
         for (int j = 0; j < 13; j++) FOR_LANES { y[j][i] += s * (acc[j][i] + k[j][i]); }
     }
@@ -396,7 +573,31 @@ void ROLLOUT(const double *params, const double *controls, REAL *state, long n, 
         int nb = (int)(n - i0 < BLOCK ? n - i0 : BLOCK);
         for (int j = 0; j < 13; j++)
             for (int i = 0; i < nb; i++) y[j][i] = state[j * n + i0 + i];
-        for (long s = 0; s < steps; s++) STEP_BLOCK(&m, y, nb, (REAL)dt, rk4);
+        for (long s = 0; s < steps; s++) STEP_BLOCK(&m, 0, y, nb, (REAL)dt, rk4);
+        for (int j = 0; j < 13; j++)
+            for (int i = 0; i < nb; i++) state[j * n + i0 + i] = y[j][i];
+    }
+}
+
+/* Advance n lanes, each with its own controls (5 rows of n: throttle, aileron, elevator, rudder,
+ * flap; held over the call's steps, clipped, blended and turned every step like jaxflight's step). */
+void ROLLOUT_LANES(const double *params, const REAL *controls, REAL *state, long n, long steps, double dt, int rk4)
+{
+    PREP m;
+    PREPARE_LANES(params, &m);
+    long nblocks = (n + BLOCK - 1) / BLOCK;
+    int threads = omp_get_max_threads();
+    threads = nblocks < threads ? (int)nblocks : threads;
+#pragma omp parallel for schedule(dynamic, 1) num_threads(threads)
+    for (long b = 0; b < nblocks; b++) {
+        REAL y[13][BLOCK], u[5][BLOCK];
+        long i0 = b * BLOCK;
+        int nb = (int)(n - i0 < BLOCK ? n - i0 : BLOCK);
+        for (int j = 0; j < 13; j++)
+            for (int i = 0; i < nb; i++) y[j][i] = state[j * n + i0 + i];
+        for (int j = 0; j < 5; j++)
+            for (int i = 0; i < nb; i++) u[j][i] = controls[j * n + i0 + i];
+        for (long s = 0; s < steps; s++) STEP_BLOCK(&m, (const REAL (*)[BLOCK])u, y, nb, (REAL)dt, rk4);
         for (int j = 0; j < 13; j++)
             for (int i = 0; i < nb; i++) state[j * n + i0 + i] = y[j][i];
     }
@@ -404,6 +605,11 @@ void ROLLOUT(const double *params, const double *controls, REAL *state, long n, 
 
 #undef PREP
 #undef DERIV
+#undef DERIV_IMPL
+#undef DERIV_LANES
+#undef DERIV_ANY
+#undef PREPARE_LANES
+#undef ROLLOUT_LANES
 #undef STEP_BLOCK
 #undef PREPARE
 #undef ROLLOUT

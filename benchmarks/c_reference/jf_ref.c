@@ -4,6 +4,8 @@
  * (and optionally with -ffast-math). Called through ctypes:
  *   jf_rollout_f32(params, controls, state, n, steps, dt, rk4)
  *   jf_rollout_f64(...)
+ *   jf_rollout_lanes_f32(params, controls, state, n, steps, dt, rk4)   per-lane controls: 5 rows of n REAL
+ *   jf_rollout_lanes_f64(...)
  * params (double): [E, K, mass, max_thrust, thrust_lapse, gravity, inertia (9), inertia_inv (9),
  *   isa_base (5), isa_T (5), isa_p (5), isa_lapse (5), R_air, g0/R_air, earth_radius, rho_SL,
  *   power, propeller_efficiency, static_thrust, throttle_exponent, propeller_exponent, seed_angle,
@@ -28,6 +30,10 @@ JF_SIMD float expf(float);
 JF_SIMD double exp(double);
 JF_SIMD float logf(float);
 JF_SIMD double log(double);
+JF_SIMD float sinf(float);
+JF_SIMD double sin(double);
+JF_SIMD float cosf(float);
+JF_SIMD double cos(double);
 #endif
 
 #define JF_MAX_EL 16
@@ -53,6 +59,8 @@ int jf_fast_math(void)
 #define LOG logf
 #define SQRT sqrtf
 #define FABS fabsf
+#define SIN sinf
+#define COS cosf
 #include "jf_model.h"
 #undef REAL
 #undef SFX
@@ -61,6 +69,8 @@ int jf_fast_math(void)
 #undef LOG
 #undef SQRT
 #undef FABS
+#undef SIN
+#undef COS
 
 #ifndef JF_F32_ONLY /* the vectorisation report (c_ref.vector_report) reads the float32 loops alone */
 #define REAL double
@@ -70,5 +80,7 @@ int jf_fast_math(void)
 #define LOG log
 #define SQRT sqrt
 #define FABS fabs
+#define SIN sin
+#define COS cos
 #include "jf_model.h"
 #endif
