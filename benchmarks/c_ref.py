@@ -119,6 +119,11 @@ class CLib:
             fn.argtypes = [dp, ctypes.POINTER(real), ctypes.POINTER(real), ctypes.c_long, ctypes.c_long,
                            ctypes.c_double, ctypes.c_int]
             fn.restype = None
+            fn = getattr(self._lib, f"jf_turbulence_{sfx}")
+            rp = ctypes.POINTER(real)
+            fn.argtypes = [dp, ctypes.POINTER(ctypes.c_uint32), rp, rp, rp, rp, ctypes.c_long, ctypes.c_long,
+                           ctypes.c_long, ctypes.c_double, rp]
+            fn.restype = None
         self.block = self._lib.jf_block()
         self.fast_math = bool(self._lib.jf_fast_math())
 
@@ -149,6 +154,32 @@ class CLib:
             y.ctypes.data_as(ctypes.POINTER(real)), y.shape[1], int(steps), float(dt), int(integrator == "rk4"))
         return y
 
+    def turbulence(self, severity: str, words, state, height, airspeed, scale, k0: int, steps: int, dt: float):
+        """Dryden turbulence alone (``jf_turb.h``): ``steps`` steps from global step ``k0`` of n lanes at
+        constant height above ground [m], airspeed [m/s] and intensity scale ((n,) each).
+
+        words: (2, n) uint32 turbulence key words; state: (5, n) float32/float64 filter states
+        (u, v1, v2, w1, w2), advanced in place. Returns the (3, n) body-axes turbulence velocity
+        [m/s] after the last step (``wind.dryden_step``'s output)."""
+        state = np.asarray(state)
+        if state.ndim != 2 or state.shape[0] != 5 or not state.flags.c_contiguous or \
+                state.dtype not in (np.float32, np.float64):
+            raise ValueError(f"state must be a C-contiguous (5, n) float32/float64 array, got {state.shape}")
+        n, dtype = state.shape[1], state.dtype
+        words = np.ascontiguousarray(words, np.uint32)
+        if words.shape != (2, n):
+            raise ValueError(f"words must be (2, {n}) uint32, got {words.shape}")
+        row = lambda x: np.ascontiguousarray(np.broadcast_to(np.asarray(x, dtype), (n,)))  # noqa: E731
+        h, v, sc = row(height), row(airspeed), row(scale)
+        out = np.zeros((3, n), dtype)
+        tp = turbulence_constants(severity)
+        sfx, real = ("f32", ctypes.c_float) if dtype == np.float32 else ("f64", ctypes.c_double)
+        rp = lambda a: a.ctypes.data_as(ctypes.POINTER(real))  # noqa: E731
+        getattr(self._lib, f"jf_turbulence_{sfx}")(
+            tp.ctypes.data_as(ctypes.POINTER(ctypes.c_double)), words.ctypes.data_as(ctypes.POINTER(ctypes.c_uint32)),
+            rp(state), rp(h), rp(v), rp(sc), n, int(k0), int(steps), float(dt), rp(out))
+        return out
+
     @staticmethod
     def _check(y: np.ndarray, integrator: str):
         if integrator not in ("euler", "rk4"):
@@ -169,6 +200,17 @@ def lane_controls(controls, n: int, dtype=np.float32) -> np.ndarray:
     if out.shape != (5, n):
         raise ValueError(f"per-lane controls must be (5, {n}) rows {CONTROL_ORDER}, got {out.shape}")
     return out
+
+
+def turbulence_constants(severity: str) -> np.ndarray:
+    """``jf_turb.h``'s constants of a Dryden severity: [W_20 [m/s], chart altitudes (12) [ft], sigmas (12) [m/s]]
+    (MIL-F-8785C, from ``jaxflight.environment.wind``)."""
+    from jaxflight.environment import wind
+
+    if severity not in wind.W20:
+        raise ValueError(f"turbulence severity {severity!r}: use one of {', '.join(wind.W20)}")
+    return np.concatenate([[wind.W20[severity]], wind.POE_ALTITUDE_FT,
+                           np.asarray(wind.POE_SIGMA_FT_S[severity]) * wind.FT]).astype(np.float64)
 
 
 _LIBS: dict = {}

@@ -172,3 +172,44 @@ def test_bad_inputs_are_rejected():
         lib.rollout(c_ref.pack(jf.bourg()), {}, np.zeros((13, 4)), 1, DT, "midpoint")
     with pytest.raises(ValueError, match="C-contiguous"):
         lib.rollout(c_ref.pack(jf.bourg()), {}, np.zeros((4, 13)), 1, DT, "euler")
+
+
+def test_turbulence_matches_jaxflight():
+    """jf_turb.h: the counter-hash noise and the exact Dryden step of jaxflight.environment.wind, 300 steps
+    of 64 lanes at heights across the low-altitude, blended and chart ranges; against jaxflight in float64."""
+    import jax
+    import jax.numpy as jnp
+
+    from jaxflight.environment import wind
+
+    n, steps, dt, k0 = 64, 300, 0.01, 5
+    rng = np.random.default_rng(0)
+    words = rng.integers(0, 2**32, size=(2, n), dtype=np.uint64).astype(np.uint32)
+    h = rng.uniform(1.0, 3000.0, n)
+    v = rng.uniform(0.5, 70.0, n)
+    sc = rng.uniform(0.5, 1.5, n)
+    start = rng.standard_normal((n, 5))
+
+    def run(w, st, hh, vv, s):
+        par = wind.dryden_parameters(hh, "moderate", s)
+
+        def body(c, k):
+            return wind.dryden_step(c, wind.step_noise(w, k).astype(hh.dtype), dt, vv, par)[0], None
+
+        state = wind.dryden_stationary(st)
+        final = jax.lax.scan(body, state, jnp.arange(k0, k0 + steps))[0]
+        return jnp.stack(final), jnp.stack(wind.dryden_output(final, par)), jnp.stack(state)
+
+    with jax.enable_x64(True):
+        final, out, s0 = (np.asarray(a).T for a in jax.jit(jax.vmap(run))(jnp.asarray(words.T), start, h, v, sc))
+    assert 1.0 < np.max(np.abs(out)) < 30.0
+    lib = c_ref.build("c")
+    for dtype, tol in ((np.float64, 1e-9), (np.float32, 2e-4)):
+        st = np.ascontiguousarray(s0, dtype)
+        got = lib.turbulence("moderate", words, st, h, v, sc, k0, steps, dt)
+        assert _err(got, out) < tol and _err(st, final) < tol, dtype
+    # a different key word, step offset or severity is a different series
+    st = np.ascontiguousarray(s0)
+    assert _err(lib.turbulence("moderate", words, st, h, v, sc, k0 + 1, steps, dt), out) > 0.01
+    st = np.ascontiguousarray(s0)
+    assert _err(lib.turbulence("severe", words, st, h, v, sc, k0, steps, dt), out) > 0.01

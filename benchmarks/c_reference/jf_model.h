@@ -613,4 +613,3 @@ void ROLLOUT_LANES(const double *params, const REAL *controls, REAL *state, long
 #undef STEP_BLOCK
 #undef PREPARE
 #undef ROLLOUT
-#undef FOR_LANES

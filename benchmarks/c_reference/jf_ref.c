@@ -18,6 +18,7 @@
  */
 #include <math.h>
 #include <omp.h>
+#include <stdint.h>
 
 /* glibc (>= 2.35, x86_64) ships vector versions of these in libmvec; its headers declare them
  * only under -ffast-math (bits/math-vector.h). Declaring them here lets gcc vectorise the loops
@@ -34,6 +35,8 @@ JF_SIMD float sinf(float);
 JF_SIMD double sin(double);
 JF_SIMD float cosf(float);
 JF_SIMD double cos(double);
+JF_SIMD float expm1f(float);
+JF_SIMD double expm1(double);
 #endif
 
 #define JF_MAX_EL 16
@@ -61,7 +64,9 @@ int jf_fast_math(void)
 #define FABS fabsf
 #define SIN sinf
 #define COS cosf
+#define EXPM1 expm1f
 #include "jf_model.h"
+#include "jf_turb.h"
 #undef REAL
 #undef SFX
 #undef ATAN2
@@ -71,6 +76,7 @@ int jf_fast_math(void)
 #undef FABS
 #undef SIN
 #undef COS
+#undef EXPM1
 
 #ifndef JF_F32_ONLY /* the vectorisation report (c_ref.vector_report) reads the float32 loops alone */
 #define REAL double
@@ -82,5 +88,7 @@ int jf_fast_math(void)
 #define FABS fabs
 #define SIN sin
 #define COS cos
+#define EXPM1 expm1
 #include "jf_model.h"
+#include "jf_turb.h"
 #endif
