@@ -101,9 +101,115 @@ def test_seed_cliff_variant_and_odd_sizes():
         assert _err(y, expected) < TOL["float64"], n
 
 
+def _lane_controls(seed: int, n: int = N) -> dict:
+    """Each lane its own controls, a fifth of them beyond the clip limits."""
+    rng = np.random.default_rng(100 + seed)
+    wide = rng.uniform(size=n) < 0.2
+    draw = lambda lo, hi: np.where(wide, rng.uniform(2 * lo - hi, 2 * hi - lo, n), rng.uniform(lo, hi, n))  # noqa: E731
+    return {"throttle": draw(0.0, 1.0), "aileron": draw(-1.0, 1.0), "elevator": draw(-1.0, 1.0),
+            "rudder": draw(-1.0, 1.0), "flap": draw(-1.0, 1.0)}
+
+
+@pytest.mark.parametrize("integrator", ["euler", "rk4"])
+@pytest.mark.parametrize("wide", [True, False])
+def test_per_lane_controls_match_numpy(integrator, wide):
+    """Per-lane controls (mode a): the flap blend, the incidence turn and the thrust per lane in the step."""
+    aircraft = jf.bourg()
+    state = _lanes(11 + wide, wide=wide)
+    controls = _lane_controls(int(wide))
+    steps = STEPS if integrator == "euler" else STEPS // 3
+    expected = _numpy_rows(aircraft, state, controls, integrator, steps)
+    assert np.all(np.isfinite(expected))
+    lib = c_ref.build("c")
+    for dtype in (np.float64, np.float32):
+        y = c_ref.state_rows(state, dtype)
+        lib.rollout_lanes(c_ref.pack(aircraft), controls, y, steps, DT, integrator)
+        assert _err(y, expected) < TOL[np.dtype(dtype).name], dtype
+    # and the per-lane blend matters: the lanes' own controls against the shared first lane's
+    shared = _numpy_rows(aircraft, state, {k: v[0] for k, v in controls.items()}, integrator, steps)
+    assert _err(shared, expected) > 100 * TOL["float32"]
+
+
+def test_per_lane_controls_equal_to_shared_ones_fly_the_shared_step():
+    aircraft = jf.bourg("seed")  # the seed's fin turns with the rudder: the per-lane axes path
+    state = _lanes(5, wide=True)
+    lib = c_ref.build("c")
+    y_shared, y_lanes = c_ref.state_rows(state, np.float64), c_ref.state_rows(state, np.float64)
+    lib.rollout(c_ref.pack(aircraft), CONTROLS[1], y_shared, 100, DT, "euler")
+    lib.rollout_lanes(c_ref.pack(aircraft), CONTROLS[1], y_lanes, 100, DT, "euler")
+    assert _err(y_lanes, y_shared) < TOL["float64"]
+    with pytest.raises(ValueError, match="per-lane controls"):
+        lib.rollout_lanes(c_ref.pack(aircraft), np.zeros((5, 3)), y_lanes, 1, DT, "euler")
+    with pytest.raises(ValueError, match="unknown controls"):
+        lib.rollout_lanes(c_ref.pack(aircraft), {"thrust": 1.0}, y_lanes, 1, DT, "euler")
+
+
+@pytest.mark.parametrize("march", ["native", "znver3", "skylake-avx512"])
+def test_every_per_lane_loop_vectorizes(march):
+    """gcc's own report (-fopt-info-vec): no FOR_LANES loop stays scalar, on this CPU and on both CI kinds
+    (AMD EPYC znver3: AVX2; AVX-512 Xeon), each cross-compiled here; full-width vectors on the AVX2 one."""
+    report = c_ref.vector_report(march)
+    assert len(report["loops"]) >= 15
+    assert not report["scalar"], report["scalar"]
+    c_ref.require_vectorized(report)
+    if march == "znver3":
+        assert not report["narrow"] and report["full_bytes"] == 32
+
+
+def test_the_vectorization_check_can_fail():
+    report = c_ref.vector_report("znver3", extra_flags=["-fno-tree-loop-vectorize", "-fno-openmp-simd"])
+    assert len(report["scalar"]) == len(report["loops"])
+    with pytest.raises(RuntimeError, match="scalar"):
+        c_ref.require_vectorized(report)
+    # without -fno-trapping-math gcc 12 leaves the loops with a float comparison and a libmvec call scalar
+    report = c_ref.vector_report("znver3", extra_flags=["-ftrapping-math"])
+    assert report["scalar"]
+
+
 def test_bad_inputs_are_rejected():
     lib = c_ref.build("c")
     with pytest.raises(ValueError, match="integrator"):
         lib.rollout(c_ref.pack(jf.bourg()), {}, np.zeros((13, 4)), 1, DT, "midpoint")
     with pytest.raises(ValueError, match="C-contiguous"):
         lib.rollout(c_ref.pack(jf.bourg()), {}, np.zeros((4, 13)), 1, DT, "euler")
+
+
+def test_turbulence_matches_jaxflight():
+    """jf_turb.h: the counter-hash noise and the exact Dryden step of jaxflight.environment.wind, 300 steps
+    of 64 lanes at heights across the low-altitude, blended and chart ranges; against jaxflight in float64."""
+    import jax
+    import jax.numpy as jnp
+
+    from jaxflight.environment import wind
+
+    n, steps, dt, k0 = 64, 300, 0.01, 5
+    rng = np.random.default_rng(0)
+    words = rng.integers(0, 2**32, size=(2, n), dtype=np.uint64).astype(np.uint32)
+    h = rng.uniform(1.0, 3000.0, n)
+    v = rng.uniform(0.5, 70.0, n)
+    sc = rng.uniform(0.5, 1.5, n)
+    start = rng.standard_normal((n, 5))
+
+    def run(w, st, hh, vv, s):
+        par = wind.dryden_parameters(hh, "moderate", s)
+
+        def body(c, k):
+            return wind.dryden_step(c, wind.step_noise(w, k).astype(hh.dtype), dt, vv, par)[0], None
+
+        state = wind.dryden_stationary(st)
+        final = jax.lax.scan(body, state, jnp.arange(k0, k0 + steps))[0]
+        return jnp.stack(final), jnp.stack(wind.dryden_output(final, par)), jnp.stack(state)
+
+    with jax.enable_x64(True):
+        final, out, s0 = (np.asarray(a).T for a in jax.jit(jax.vmap(run))(jnp.asarray(words.T), start, h, v, sc))
+    assert 1.0 < np.max(np.abs(out)) < 30.0
+    lib = c_ref.build("c")
+    for dtype, tol in ((np.float64, 1e-9), (np.float32, 2e-4)):
+        st = np.ascontiguousarray(s0, dtype)
+        got = lib.turbulence("moderate", words, st, h, v, sc, k0, steps, dt)
+        assert _err(got, out) < tol and _err(st, final) < tol, dtype
+    # a different key word, step offset or severity is a different series
+    st = np.ascontiguousarray(s0)
+    assert _err(lib.turbulence("moderate", words, st, h, v, sc, k0 + 1, steps, dt), out) > 0.01
+    st = np.ascontiguousarray(s0)
+    assert _err(lib.turbulence("severe", words, st, h, v, sc, k0, steps, dt), out) > 0.01
