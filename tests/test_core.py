@@ -96,7 +96,7 @@ def test_the_monte_carlo_lane_flies_the_dispersion_it_drew():
 
     model = LaneModel(mc.default_scenario())
     p, _ = model.init(jax.random.PRNGKey(0), jnp.int32(5))
-    d = model.dispersion(model.params(p))
+    d = p.dispersion
     assert d.mass_scale is not None and d.incidence_offset is not None and d.cl_scale is not None
     baked = model.lane_aircraft(p)
     assert abs(float(baked.mass) / float(model.aircraft.mass) - float(d.mass_scale)) < 1e-6

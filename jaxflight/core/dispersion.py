@@ -22,11 +22,19 @@ a plain aircraft, such as a trim of one dispersed lane.
 
 The same mechanism serves Monte Carlo (drawn per lane), domain randomisation
 in the Brax environments, and parameter fitting (the fields are the free
-variables).
+variables). ``sample_dispersion(key, spec, aircraft)`` draws one lane's
+``Dispersion`` from a host-side ``DispersionSpec`` of distributions; the Monte
+Carlo lane and the environments' domain randomisation both call it, so a lane
+with the same key flies the same aircraft in either.
 """
 
 from __future__ import annotations
 
+import dataclasses
+import math
+import zlib
+
+import jax
 import jax.numpy as jnp
 
 from jaxflight.core.aircraft import Aircraft
@@ -194,5 +202,177 @@ def apply_dispersion(aircraft: Aircraft, dispersion: Dispersion | None) -> Aircr
     return aircraft.replace(**changes)
 
 
-__all__ = ["AIRCRAFT_FIELDS", "ELEMENT_FIELDS", "Dispersion", "apply_dispersion", "dispersed_mass_properties",
-           "element_arm", "element_entry", "mass_and_inertia_scale", "validate_dispersion"]
+# ---------------------------------------------------------------------------------------------- sampling
+
+
+@dataclasses.dataclass(frozen=True)
+class Distribution:
+    """A per-lane distribution of one number (host side).
+
+    kind: "constant" (``a`` is the value), "normal" (mean ``a``, std ``b``,
+    optionally truncated to [low, high]) or "uniform" (on [a, b]).
+    ``jaxflight.montecarlo.Dist`` has the same fields (``Distribution.of`` converts any such object).
+    """
+
+    kind: str = "constant"
+    a: float = 0.0
+    b: float = 0.0
+    low: float = -math.inf
+    high: float = math.inf
+
+    @staticmethod
+    def of(dist) -> Distribution:
+        """A ``Distribution`` from any object with ``kind, a, b, low, high`` (e.g. a scenario's ``Dist``)."""
+        if isinstance(dist, Distribution):
+            return dist
+        if getattr(dist, "from_trim", False):
+            raise ValueError("a \"trim\" value must be resolved first (montecarlo.scenario.resolve_trim)")
+        return Distribution(str(dist.kind), float(dist.a), float(dist.b), float(dist.low), float(dist.high))
+
+    @property
+    def is_constant(self) -> bool:
+        return self.kind == "constant" or (self.kind == "normal" and self.b == 0.0) or \
+            (self.kind == "uniform" and self.a == self.b)
+
+    @property
+    def value(self) -> float:
+        """The value of a constant distribution (a normal of std 0 clipped to [low, high])."""
+        if self.kind == "uniform":
+            return 0.5 * (self.a + self.b)
+        if self.kind == "normal":
+            return min(max(self.a, self.low), self.high)
+        return self.a
+
+
+def stream_id(name: str) -> int:
+    """The 31-bit sub-stream id of a named quantity (``fold_in(lane_key, stream_id(name))``)."""
+    return zlib.crc32(name.encode()) & 0x7FFFFFFF
+
+
+def draw(dist, lane_key, name: str):
+    """One lane's draw of ``dist`` from the sub-stream ``name`` of ``lane_key``.
+
+    Returns a Python float when the distribution is constant (so that it folds into
+    the compiled step), else a () float array. Each named quantity has its own
+    sub-stream, so adding a dispersion never changes the draws of another.
+    """
+    dist = Distribution.of(dist)
+    if dist.is_constant:
+        return float(dist.value)
+    k = jax.random.fold_in(lane_key, stream_id(name))
+    if dist.kind == "uniform":
+        return dist.a + (dist.b - dist.a) * jax.random.uniform(k, ())
+    if math.isfinite(dist.low) or math.isfinite(dist.high):
+        lo = max((dist.low - dist.a) / dist.b, -1e4)
+        hi = min((dist.high - dist.a) / dist.b, 1e4)
+        return dist.a + dist.b * jax.random.truncated_normal(k, lo, hi, ())
+    return dist.a + dist.b * jax.random.normal(k, ())
+
+
+_ONE, _ZERO = Distribution("constant", 1.0), Distribution("constant", 0.0)
+
+
+@dataclasses.dataclass(frozen=True)
+class ElementGroupSpec:
+    """Per-element table and incidence dispersions of a group of elements (host side).
+
+    elements: element names (or ("all",)); cl/cd: C' = scale * C + offset;
+    incidence_deg: added to the element's incidence [deg]; shared: one draw
+    for the whole group instead of one per element.
+    """
+
+    elements: tuple = ("all",)
+    cl_scale: Distribution = _ONE
+    cl_offset: Distribution = _ZERO
+    cd_scale: Distribution = _ONE
+    cd_offset: Distribution = _ZERO
+    incidence_deg: Distribution = _ZERO
+    shared: bool = False
+
+
+#: The distribution fields of ``ElementGroupSpec`` and the ``Dispersion`` field each feeds.
+GROUP_FIELDS = (("cl_scale", "cl_scale"), ("cl_offset", "cl_offset"), ("cd_scale", "cd_scale"),
+                ("cd_offset", "cd_offset"), ("incidence_deg", "incidence_offset"))
+#: Whole-aircraft distribution fields of ``DispersionSpec``.
+SPEC_FIELDS = ("mass_scale", "inertia_scale", "cg_shift_x", "cg_shift_y", "cg_shift_z", "thrust_scale")
+
+
+@dataclasses.dataclass(frozen=True)
+class DispersionSpec:
+    """The distributions of a ``Dispersion`` (host side; ``sample_dispersion`` draws from it).
+
+    mass_scale, inertia_scale, thrust_scale: factors [-]; cg_shift_x/y/z: CG
+    displacement, body x fwd / y port / z up [m]; elements: ``ElementGroupSpec``
+    groups. ``DispersionSpec.of`` converts any object with these fields (such
+    as ``jaxflight.montecarlo.Dispersions``).
+    """
+
+    mass_scale: Distribution = _ONE
+    inertia_scale: Distribution = _ONE
+    cg_shift_x: Distribution = _ZERO
+    cg_shift_y: Distribution = _ZERO
+    cg_shift_z: Distribution = _ZERO
+    thrust_scale: Distribution = _ONE
+    elements: tuple = ()
+
+    @staticmethod
+    def of(spec) -> DispersionSpec:
+        """A ``DispersionSpec`` from any object with its fields (e.g. a scenario's ``Dispersions``)."""
+        if isinstance(spec, DispersionSpec):
+            return spec
+        groups = tuple(ElementGroupSpec(tuple(g.elements), *(Distribution.of(getattr(g, f)) for f, _ in GROUP_FIELDS),
+                                        bool(g.shared)) for g in spec.elements)
+        return DispersionSpec(*(Distribution.of(getattr(spec, f)) for f in SPEC_FIELDS), groups)
+
+
+def group_members(group: ElementGroupSpec, element_names) -> list:
+    """Element indices of ``group`` (host side; ``ValueError`` naming an unknown element)."""
+    names = list(element_names)
+    if "all" in group.elements:
+        return list(range(len(names)))
+    unknown = [n for n in group.elements if n not in names]
+    if unknown:
+        raise ValueError(f"dispersion elements {unknown} are not elements of the aircraft ({', '.join(names)})")
+    return [names.index(n) for n in group.elements]
+
+
+def sample_dispersion(key, spec: DispersionSpec, aircraft: Aircraft, prefix: str = "dispersions") -> Dispersion:
+    """One lane's ``Dispersion`` drawn from ``spec`` with the lane's key ``key`` (pure; vmap over keys).
+
+    Each quantity comes from its own sub-stream ``fold_in(key, stream_id(name))``:
+    ``{prefix}.mass_scale``, ... and ``{prefix}.elements[g].cl_scale`` (shared group)
+    or ``{prefix}.elements[g].cl_scale[e]`` (per element e). Constant draws are Python
+    floats (folded into the step); fields whose draws are all constant and neutral
+    (1 for a scale, 0 for an offset) are None (not dispersed). Incidences are returned in
+    radians. The Monte Carlo lane (``prefix`` "dispersions") and the environments use it.
+    """
+    spec = DispersionSpec.of(spec)
+    values = {f: draw(getattr(spec, f), key, f"{prefix}.{f}") for f in SPEC_FIELDS}
+    neutral = lambda v, n: isinstance(v, float) and v == n
+    fields = {}
+    for name in ("mass_scale", "inertia_scale", "thrust_scale"):
+        if not neutral(values[name], 1.0):
+            fields[name] = values[name]
+    cg = (values["cg_shift_x"], values["cg_shift_y"], values["cg_shift_z"])
+    if not all(neutral(v, 0.0) for v in cg):
+        fields["cg_offset"] = cg
+    num = aircraft.num_elements
+    entries = {f: [None] * num for f, _ in GROUP_FIELDS}
+    for gi, group in enumerate(spec.elements):
+        members = group_members(group, aircraft.element_names)
+        for f, _ in GROUP_FIELDS:
+            for e in members:
+                stream = f"{prefix}.elements[{gi}].{f}" + ("" if group.shared else f"[{e}]")
+                entries[f][e] = draw(getattr(group, f), key, stream)
+    for f, name in GROUP_FIELDS:
+        scale = math.pi / 180.0 if f == "incidence_deg" else 1.0
+        row = tuple(None if v is None else (v * scale if not isinstance(v, float) else float(v) * scale)
+                    for v in entries[f])
+        if any(v is not None for v in row):
+            fields[name] = row
+    return Dispersion(**fields)
+
+
+__all__ = ["AIRCRAFT_FIELDS", "ELEMENT_FIELDS", "Dispersion", "DispersionSpec", "Distribution", "ElementGroupSpec",
+           "apply_dispersion", "dispersed_mass_properties", "draw", "element_arm", "element_entry", "group_members",
+           "mass_and_inertia_scale", "sample_dispersion", "stream_id", "validate_dispersion"]

@@ -100,6 +100,18 @@ MIN_AIRSPEED = 1.0  #: the filters use max(V, this) [m/s]
 # steady wind and gusts
 
 
+def steady_components(speed, from_heading, vertical=0.0):
+    """World-frame air velocity of a steady wind as a 3-tuple [m/s] (see ``steady_wind``).
+
+    Python floats when every input is one (constants fold into a compiled step),
+    else () arrays.
+    """
+    if all(isinstance(v, (int, float)) for v in (speed, from_heading, vertical)):
+        return (-speed * math.cos(from_heading), speed * math.sin(from_heading), vertical)
+    speed = jnp.asarray(speed)
+    return (-speed * jnp.cos(from_heading), speed * jnp.sin(from_heading), jnp.zeros_like(speed) + vertical)
+
+
 def steady_wind(speed, from_heading, vertical=0.0):
     """World-frame air velocity of a steady wind [m/s], (3,).
 
@@ -397,7 +409,7 @@ def body_to_world(quaternion, vector_body):
 
 @pytree_dataclass
 class WindField:
-    """Environment (``jaxflight.core.stepping`` protocol): steady wind, a 1-cosine gust, Dryden turbulence.
+    """An ``Environment`` (``jaxflight.core.protocols``): steady wind, a 1-cosine gust, Dryden turbulence.
 
     The air velocity at step k is steady + gust(t) * gust_direction + R(q) u_g,
     u_g the Dryden turbulence (body axes) advanced by one exact filter step per
@@ -481,6 +493,7 @@ __all__ = [
     "dryden_stationary",
     "dryden_step",
     "one_minus_cosine",
+    "steady_components",
     "steady_wind",
     "step_noise",
 ]

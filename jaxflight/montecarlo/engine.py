@@ -29,8 +29,8 @@ the lane is frozen at its state at the start of that record and flagged.
 
 from __future__ import annotations
 
+import dataclasses
 import math
-import zlib
 from typing import NamedTuple
 
 import jax
@@ -42,7 +42,16 @@ from jax.sharding import PartitionSpec as P
 from jaxflight.control.autopilot import Autopilot, AutopilotTargets, flight_angles
 from jaxflight.core import integrators, status, stepping
 from jaxflight.core import vecmath as m
-from jaxflight.core.dispersion import Dispersion, apply_dispersion
+from jaxflight.core.dispersion import (
+    Dispersion,
+    DispersionSpec,
+    Distribution,
+    apply_dispersion,
+    group_members,
+    sample_dispersion,
+    stream_id,
+)
+from jaxflight.core.dispersion import draw as core_draw
 from jaxflight.core.pytree import pytree_dataclass, static_field
 from jaxflight.core.state import STATUS_BITS, Controls, initial_state
 from jaxflight.core.tables import piecewise_linear
@@ -64,29 +73,73 @@ TRACKED = {"load_factor": "nz", "max_load_factor": "nz_max", "min_load_factor": 
            "aileron": "aileron"}
 
 
-def _stream_id(name: str) -> int:
-    return zlib.crc32(name.encode()) & 0x7FFFFFFF
-
-
 def draw(dist: Dist, lane_key, name: str):
-    """One lane's draw of ``dist`` from the sub-stream ``name`` (a Python float when constant)."""
+    """One lane's draw of ``dist`` from the sub-stream ``name`` (a Python float when constant).
+
+    ``jaxflight.core.dispersion.draw``, with scenario ``Dist`` objects.
+    """
     if dist.from_trim:
         raise ValueError(f"{name}: a \"trim\" value must be resolved first (montecarlo.scenario.resolve_trim)")
-    if dist.is_constant:
-        return float(dist.mean)
-    k = jax.random.fold_in(lane_key, _stream_id(name))
-    if dist.kind == "uniform":
-        return dist.a + (dist.b - dist.a) * jax.random.uniform(k, ())
-    if math.isfinite(dist.low) or math.isfinite(dist.high):
-        lo = max((dist.low - dist.a) / dist.b, -1e4)
-        hi = min((dist.high - dist.a) / dist.b, 1e4)
-        return dist.a + dist.b * jax.random.truncated_normal(k, lo, hi, ())
-    return dist.a + dist.b * jax.random.normal(k, ())
+    return core_draw(Distribution.of(dist), lane_key, name)
+
+
+def _constant_leaf(x) -> bool:
+    return isinstance(x, (int, float)) and not isinstance(x, bool)
+
+
+@jax.tree_util.register_pytree_node_class
+@dataclasses.dataclass(frozen=True)
+class LaneParams:
+    """The per-lane data of a Monte Carlo lane: what it flies with, drawn once by ``LaneModel.init``.
+
+    Every number is either a Python float, the same for every lane (a constant of the
+    scenario: it is part of the pytree's structure, not a leaf, so it folds into the
+    compiled step), or a () array drawn for the lane (float32; a leaf, batched under vmap).
+
+    Attributes:
+      dispersion: the lane's ``Dispersion`` (mass_scale, inertia_scale, thrust_scale [-];
+        cg_offset 3-tuple [m], body x fwd / y port / z up; cl_scale, cl_offset, cd_scale,
+        cd_offset, incidence_offset [rad]: per-element E-tuples; None where not dispersed).
+      atmosphere: ``ISA(temperature_offset)`` [K].
+      wind: the lane's ``WindField`` (steady 3-tuple [m/s] world frame; gust_amplitude [m/s],
+        gust_start [s], gust_duration [s] or None; turbulence_key (2,) uint32 or None,
+        turbulence_scale [-]; ``turbulence_start`` is None here: it only sets the initial filter
+        state, in the ``Carry``).
+      targets: ``AutopilotTargets`` (altitude [m], airspeed [m/s], heading [rad]); without
+        the autopilot, the lane's initial altitude, airspeed and heading (for the *_error outputs).
+      controls: the lane's ``Controls`` in "constant" control mode, else None.
+      initial_airspeed: the drawn initial airspeed, air-relative [m/s].
+    """
+
+    dispersion: Dispersion
+    atmosphere: ISA
+    wind: WindField
+    targets: AutopilotTargets
+    controls: Controls | None = None
+    initial_airspeed: float | jax.Array = 0.0
+
+    def _parts(self):
+        return (self.dispersion, self.atmosphere, self.wind, self.targets, self.controls, self.initial_airspeed)
+
+    def tree_flatten(self):
+        leaves, treedef = jax.tree_util.tree_flatten(self._parts())
+        constants = tuple(x if _constant_leaf(x) else None for x in leaves)
+        return [x for x in leaves if not _constant_leaf(x)], (treedef, constants)
+
+    @classmethod
+    def tree_unflatten(cls, aux, children):
+        treedef, constants = aux
+        drawn = iter(children)
+        leaves = [next(drawn) if c is None else c for c in constants]
+        return cls(*jax.tree_util.tree_unflatten(treedef, leaves))
+
+    def replace(self, **changes) -> LaneParams:
+        return dataclasses.replace(self, **changes)
 
 
 @pytree_dataclass
 class EventMonitor:
-    """Monitor (core protocol): a lane's events, the step of each first event, its latest diagnostics.
+    """A ``Monitor`` (``jaxflight.core.protocols``): a lane's events, the step of each first event, its latest diagnostics.
 
     Events are evaluated every step on the state at the start of the step and
     its loads (the integrator's first evaluation); a lane with a "stop" event
@@ -145,7 +198,7 @@ class EventMonitor:
 
 @pytree_dataclass
 class TimeSchedule:
-    """Controller (core protocol): controls piecewise linear in time through a scenario's schedule."""
+    """A ``Controller`` (``jaxflight.core.protocols``): controls piecewise linear in time through a scenario's schedule."""
 
     times: tuple = static_field(default=())
     values: tuple = static_field(default=())  # (name, values) pairs
@@ -192,158 +245,118 @@ class LaneModel:
                              if getattr(ev, n).enabled and getattr(ev, n).action == "stop")
         self.enabled = {n: getattr(ev, n).enabled for n in EVENT_NAMES}
         ac = self.aircraft
-        names = ac.element_names
         self.num_elements = ac.num_elements
         self.wing = tuple(e for e in range(ac.num_elements) if float(ac.stall_check[e]) > 0.5) or \
             tuple(range(ac.num_elements))
-        # element dispersion groups -> per element (group index, group)
-        self.element_groups = []
-        for gi, g in enumerate(scenario.dispersions.elements):
-            members = list(range(ac.num_elements)) if "all" in g.elements else [names.index(n) for n in g.elements]
-            self.element_groups.append((gi, g, members))
-        self.turbulence = scenario.environment.turbulence.model == "dryden"
+        env = scenario.environment
+        self.turbulence = env.turbulence.model == "dryden"
         self.tracked = tuple(sorted({TRACKED[o] for o in self.outputs if o in TRACKED}))
         self.autopilot = scenario.controls.mode == "autopilot"
         self.gains = scenario.controls.gains_object(self.trim)
-        self.const = {}
+        # Host-side, settled here: the dispersion spec (element names resolved), every
+        # quantity's distribution, and the static parts of what a lane flies with.
+        self.dispersion_spec = DispersionSpec.of(scenario.dispersions)
+        for group in self.dispersion_spec.elements:
+            group_members(group, ac.element_names)
+        c = scenario.controls
+        if c.mode == "schedule":
+            self.schedule = TimeSchedule(tuple(c.schedule_time), tuple((n, tuple(v)) for n, v in c.schedule))
+        self.monitor = None
+        if instrument:
+            self.monitor = EventMonitor(
+                ground_altitude=float(env.ground_altitude), load_factor_min=float(ev.load_factor_min),
+                load_factor_max=float(ev.load_factor_max), enabled=tuple(n for n in EVENT_NAMES if self.enabled[n]),
+                stop_mask=self.stop_mask, tracked=self.tracked, wing=self.wing)
 
     # ------------------------------------------------------------------ sampling
 
-    def init(self, key, lane):
-        """Parameters and initial ``Carry`` of lane ``lane`` (an int32 scalar) of the run keyed ``key``."""
+    def init(self, key, lane) -> tuple[LaneParams, stepping.Carry]:
+        """``(LaneParams, Carry)`` of lane ``lane`` (an int32 scalar) of the run keyed ``key``.
+
+        Pure: every draw comes from ``fold_in(fold_in(key, lane), stream_id(name))``; constant
+        distributions give Python floats (the same for every lane, baked into the step).
+        """
         scn = self.scenario
         lk = jax.random.fold_in(key, lane)
         ic = scn.initial
-        p = {}
-        d = scn.dispersions
-        for name in ("mass_scale", "inertia_scale", "cg_shift_x", "cg_shift_y", "cg_shift_z", "thrust_scale"):
-            p[name] = draw(getattr(d, name), lk, f"dispersions.{name}")
-        for gi, g, members in self.element_groups:
-            for field in ("cl_scale", "cl_offset", "cd_scale", "cd_offset", "incidence_deg"):
-                dist = getattr(g, field)
-                for e in members:
-                    stream = f"dispersions.elements[{gi}].{field}" + ("" if g.shared else f"[{e}]")
-                    p[f"{field}[{e}]"] = draw(dist, lk, stream)
         env = scn.environment
-        p["temperature_offset"] = draw(env.temperature_offset, lk, "environment.temperature_offset")
+        dispersion = sample_dispersion(lk, self.dispersion_spec, self.aircraft, prefix="dispersions")
+        temperature_offset = draw(env.temperature_offset, lk, "environment.temperature_offset")
         w = env.wind
         speed = draw(w.speed, lk, "environment.wind.speed")
         from_h = draw(w.from_heading_deg, lk, "environment.wind.from_heading_deg")
         vert = draw(w.vertical, lk, "environment.wind.vertical")
-        p["wind_x"], p["wind_y"], p["wind_z"] = _steady(speed, from_h * _DEG, vert)
+        gust = {}
         if env.gust.enabled:
-            p["gust_amplitude"] = draw(env.gust.amplitude, lk, "environment.gust.amplitude")
-            p["gust_start"] = draw(env.gust.start, lk, "environment.gust.start")
-            p["gust_duration"] = draw(env.gust.duration, lk, "environment.gust.duration")
+            gust = {f"gust_{f}": draw(getattr(env.gust, f), lk, f"environment.gust.{f}")
+                    for f in ("amplitude", "start", "duration")}
+        turbulence = {}
         if self.turbulence:
-            p["turbulence_scale"] = draw(env.turbulence.intensity_scale, lk, "environment.turbulence.intensity_scale")
-            p["turbulence_key"] = jax.random.fold_in(lk, _stream_id("environment.turbulence"))
+            turbulence = {
+                "turbulence_scale": draw(env.turbulence.intensity_scale, lk, "environment.turbulence.intensity_scale"),
+                "turbulence_key": jax.random.fold_in(lk, stream_id("environment.turbulence"))}
+        wind = WindField(steady=wind_mod.steady_components(speed, from_h * _DEG, vert), **gust, **turbulence,
+                         gust_direction=tuple(float(x) for x in env.gust.direction),
+                         severity=env.turbulence.severity, ground_altitude=float(env.ground_altitude))
         vals = {f: draw(getattr(ic, f), lk, f"initial.{f}") for f in
                 ("altitude", "airspeed", "roll_deg", "pitch_deg", "heading_deg", "flight_path_angle_deg",
                  "roll_rate_deg_s", "pitch_rate_deg_s", "yaw_rate_deg_s")}
         c = scn.controls
+        controls = None
         if c.mode == "constant":
             const = dict(c.constant)
-            for n in CONTROL_NAMES:
-                p[f"control.{n}"] = draw(const.get(n, Dist.constant(0.0)), lk, f"controls.constant.{n}")
+            controls = Controls(*(draw(const.get(n, Dist.constant(0.0)), lk, f"controls.constant.{n}")
+                                  for n in CONTROL_NAMES))
 
         def target(spec, initial_value, name):
             return initial_value if spec == "initial" else draw(spec, lk, f"controls.autopilot.{name}")
         if self.autopilot:
-            p["target_altitude"] = target(c.altitude_target, vals["altitude"], "altitude_target")
-            p["target_airspeed"] = target(c.airspeed_target, vals["airspeed"], "airspeed_target")
-            p["target_heading"] = target(c.heading_target, vals["heading_deg"], "heading_target") * _DEG
+            targets = AutopilotTargets(target(c.altitude_target, vals["altitude"], "altitude_target"),
+                                       target(c.airspeed_target, vals["airspeed"], "airspeed_target"),
+                                       target(c.heading_target, vals["heading_deg"], "heading_target") * _DEG)
         else:
-            p["target_altitude"] = vals["altitude"]
-            p["target_airspeed"] = vals["airspeed"]
-            p["target_heading"] = vals["heading_deg"] * _DEG
-        p["initial_airspeed"] = vals["airspeed"]
-        # Python floats (constants) are baked into the step; only drawn values become per-lane arrays.
-        self.const = {k: v for k, v in p.items() if isinstance(v, float)}
-        lane_params = {k: v for k, v in p.items() if not isinstance(v, float)}
+            targets = AutopilotTargets(vals["altitude"], vals["airspeed"], vals["heading_deg"] * _DEG)
+        params = LaneParams(dispersion=dispersion, atmosphere=ISA(temperature_offset=temperature_offset), wind=wind,
+                            targets=targets, controls=controls, initial_airspeed=vals["airspeed"])
 
         state = initial_state(altitude=vals["altitude"], airspeed=vals["airspeed"], roll=vals["roll_deg"] * _DEG,
                               pitch=vals["pitch_deg"] * _DEG, heading=vals["heading_deg"] * _DEG,
                               flight_path_angle=vals["flight_path_angle_deg"] * _DEG,
                               angular_velocity=(vals["roll_rate_deg_s"] * _DEG, -vals["pitch_rate_deg_s"] * _DEG,
                                                 -vals["yaw_rate_deg_s"] * _DEG))
-        flight = self.flight(lane_params, lk)
-        carry = stepping.start(flight, state)
+        first = self.flight(params)
+        if self.turbulence:
+            start = jax.random.normal(jax.random.fold_in(lk, stream_id("environment.turbulence.init")),
+                                      (wind_mod.NOISE_DIM,))
+            first = first.replace(environment=wind.replace(turbulence_start=start))
+        if self.monitor is not None:
+            first = first.replace(monitor=self.monitor.replace(initial_airspeed=vals["airspeed"]))
+        carry = stepping.start(first, state)
         # The sampled airspeed (and attitude, hence angle of attack) is relative to the local air
         # at t = 0: add the steady wind, the gust and the turbulence there to the ground velocity.
-        air0 = flight.environment.air_at_start(carry.y, carry.environment)
+        air0 = first.environment.air_at_start(carry.y, carry.environment)
         carry = carry._replace(y=carry.y._replace(velocity=m.add(carry.y.velocity, air0)))
-        return lane_params, carry
-
-    def params(self, lane_params):
-        """All parameters of a lane: the constants (Python floats) and its drawn values."""
-        return {**self.const, **lane_params}
+        return params, carry
 
     # ------------------------------------------------------------------ what a lane flies with
 
-    def dispersion(self, p) -> Dispersion:
-        """The lane's ``Dispersion`` (fields whose draws are all constant-neutral are None)."""
-        neutral = lambda v, n: isinstance(v, float) and v == n
-        fields = {}
-        if not neutral(p["mass_scale"], 1.0):
-            fields["mass_scale"] = p["mass_scale"]
-        if not neutral(p["inertia_scale"], 1.0):
-            fields["inertia_scale"] = p["inertia_scale"]
-        if not neutral(p["thrust_scale"], 1.0):
-            fields["thrust_scale"] = p["thrust_scale"]
-        cg = (p["cg_shift_x"], p["cg_shift_y"], p["cg_shift_z"])
-        if not all(neutral(v, 0.0) for v in cg):
-            fields["cg_offset"] = cg
-        E = self.num_elements
-        for field, name, scale in (("cl_scale", "cl_scale", 1.0), ("cl_offset", "cl_offset", 1.0),
-                                   ("cd_scale", "cd_scale", 1.0), ("cd_offset", "cd_offset", 1.0),
-                                   ("incidence_deg", "incidence_offset", _DEG)):
-            entries = tuple(p.get(f"{field}[{e}]") for e in range(E))
-            entries = tuple(None if v is None else (v * scale if not isinstance(v, float) else float(v) * scale)
-                            for v in entries)
-            if any(v is not None for v in entries):
-                fields[name] = entries
-        return Dispersion(**fields)
-
-    def flight(self, p, lane_key=None) -> stepping.Flight:
-        """The ``Flight`` of a lane from its parameters (built inside the step, so constants fold)."""
-        scn = self.scenario
-        p = self.params(p)
-        env = scn.environment
-        wind = WindField(
-            steady=(p["wind_x"], p["wind_y"], p["wind_z"]),
-            gust_amplitude=p.get("gust_amplitude") if env.gust.enabled else None,
-            gust_start=p.get("gust_start"), gust_duration=p.get("gust_duration"),
-            turbulence_key=p.get("turbulence_key") if self.turbulence else None,
-            turbulence_start=(jax.random.normal(jax.random.fold_in(lane_key, _stream_id("environment.turbulence.init")),
-                                                (wind_mod.NOISE_DIM,)) if self.turbulence and lane_key is not None
-                              else None),
-            turbulence_scale=p.get("turbulence_scale", 1.0),
-            gust_direction=tuple(float(x) for x in env.gust.direction),
-            severity=env.turbulence.severity, ground_altitude=float(env.ground_altitude))
-        c = scn.controls
+    def controller(self, params: LaneParams):
+        """The lane's controller: the autopilot (shared gains, per-lane targets), its constant controls or the schedule."""
         if self.autopilot:
-            controller = Autopilot(self.gains, AutopilotTargets(p["target_altitude"], p["target_airspeed"],
-                                                                p["target_heading"]))
-        elif c.mode == "constant":
-            controller = stepping.ConstantControls(Controls(*(p[f"control.{n}"] for n in CONTROL_NAMES)))
-        else:
-            controller = TimeSchedule(tuple(c.schedule_time), tuple((n, tuple(v)) for n, v in c.schedule))
-        monitor = None
-        if self.instrument:
-            ev = scn.events
-            monitor = EventMonitor(ground_altitude=float(env.ground_altitude),
-                                   load_factor_min=float(ev.load_factor_min), load_factor_max=float(ev.load_factor_max),
-                                   enabled=tuple(n for n in EVENT_NAMES if self.enabled[n]), stop_mask=self.stop_mask,
-                                   tracked=self.tracked, wing=self.wing, initial_airspeed=p["initial_airspeed"])
-        return stepping.Flight(aircraft=self.aircraft, controller=controller, environment=wind,
-                               dispersion=self.dispersion(p), monitor=monitor,
-                               atmosphere=ISA(temperature_offset=p["temperature_offset"]), dt=self.dt,
-                               integrator=self.integrator)
+            return Autopilot(self.gains, params.targets)
+        if params.controls is not None:
+            return stepping.ConstantControls(params.controls)
+        return self.schedule
 
-    def lane_aircraft(self, p):
+    def flight(self, params: LaneParams) -> stepping.Flight:
+        """The ``Flight`` of a lane: the nominal aircraft and the static parts, with the lane's own parts."""
+        return stepping.Flight(aircraft=self.aircraft, controller=self.controller(params), environment=params.wind,
+                               dispersion=params.dispersion, monitor=self.monitor, atmosphere=params.atmosphere,
+                               dt=self.dt, integrator=self.integrator)
+
+    def lane_aircraft(self, params: LaneParams):
         """The lane's aircraft with its dispersion baked in (for analysis of one lane; the step never builds it)."""
-        return apply_dispersion(self.aircraft, self.dispersion(self.params(p)))
+        return apply_dispersion(self.aircraft, params.dispersion)
 
     # ------------------------------------------------------------------ one record
 
@@ -353,11 +366,9 @@ class LaneModel:
         ``poison``: () bool, fault injection: the lane starts the record with a NaN velocity
         (the guard then freezes it at ``carry``, its state before the fault, and flags it).
         """
-        flight = self.flight(p)
         vx = carry.y.velocity
         start = carry._replace(y=carry.y._replace(velocity=(jnp.where(poison, jnp.nan, vx[0]), vx[1], vx[2])))
-        new, _ = stepping.fly_steps(flight, start, k0, self.record_every)
-        return stepping.guard_carry(flight, carry, new, k0)
+        return stepping.fly_record(self.flight(p), carry, k0, self.record_every, start_from=start)[0]
 
     def run_plain(self, p, carry: stepping.Carry) -> stepping.Carry:
         """All steps of one lane, unguarded, unrecorded (the benchmark's "plain" physics)."""
@@ -371,18 +382,17 @@ class LaneModel:
             return jnp.zeros((), jnp.int32), tuple(jnp.full((), NEVER, jnp.int32) for _ in EVENT_NAMES)
         return carry.monitor[0], carry.monitor[1]
 
-    def observe(self, p, carry: stepping.Carry):
+    def observe(self, p: LaneParams, carry: stepping.Carry):
         """(K,) float32 outputs of a lane (``scenario.outputs.names``); diagnostics are of the latest step."""
-        p = self.params(p)
         y = carry.y
         last = carry.monitor[2] if self.instrument else {}
         roll, pitch, heading = flight_angles(y.quaternion)
         rad2deg = 1.0 / _DEG
         values = {
             "altitude": lambda: y.position[2],
-            "altitude_error": lambda: y.position[2] - p["target_altitude"],
+            "altitude_error": lambda: y.position[2] - p.targets.altitude,
             "airspeed": lambda: last["airspeed"],
-            "airspeed_error": lambda: last["airspeed"] - p["target_airspeed"],
+            "airspeed_error": lambda: last["airspeed"] - p.targets.airspeed,
             "vertical_speed": lambda: y.velocity[2],
             "roll_deg": lambda: roll * rad2deg,
             "pitch_deg": lambda: pitch * rad2deg,
@@ -404,13 +414,6 @@ class LaneModel:
 def _state_columns(y):
     """(..., 13) position, velocity, quaternion, body rates of a ``Flat`` state (``run.STATE_COLUMNS``)."""
     return jnp.stack(list(y.position) + list(y.velocity) + list(y.quaternion) + list(y.omega), axis=-1)
-
-
-def _steady(speed, from_heading, vertical):
-    if all(isinstance(v, float) for v in (speed, from_heading, vertical)):
-        return (-speed * math.cos(from_heading), speed * math.sin(from_heading), vertical)
-    w = wind_mod.steady_wind(speed, from_heading, vertical)
-    return (w[0], w[1], w[2])
 
 
 # ---------------------------------------------------------------------------------------------- the kernel
@@ -568,9 +571,10 @@ __all__ = [
     "ChunkLayout",
     "EventMonitor",
     "LaneModel",
+    "LaneParams",
+    "TimeSchedule",
     "chunk_kernel",
     "draw",
     "make_mesh",
     "plain_kernel",
-    "TimeSchedule",
 ]
