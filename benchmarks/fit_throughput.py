@@ -33,6 +33,8 @@ import numpy as np
 
 import jaxflight as jf
 from jaxflight.core.compilation import compiler_options
+from jaxflight.identification import fit_parameters as fp
+from jaxflight.identification import fit_segments as fs
 from jaxflight.identification import fitting as ft
 from jaxflight.identification import manoeuvres as mn
 from jaxflight.identification import records as rc
@@ -83,16 +85,16 @@ def gradient_throughput(ac, records, steps):
 
 def normal_equation_throughput(ac, records, jacobian):
     """Time one evaluation of the fit's normal equations (all segments) with the given Jacobian."""
-    free = ft._parse_free("cl_scale,cd_scale,mass,cg")
-    blocks = ft._make_blocks(ac, free, DEMO_GROUPS, {"cd_scale": 0.2}, {},
+    free = fp.parse_free("cl_scale,cd_scale,mass,cg")
+    blocks = fp.make_blocks(ac, free, DEMO_GROUPS, {"cd_scale": 0.2}, {},
                              ("neutral",))
     kinds, st = [], 0
     for b in blocks:
         kinds.append((b.kind, st, st + len(b.labels)))
         st += len(b.labels)
     channels = tuple(c for c in rc.OUTPUT_CHANNELS if c in records[0].outputs)
-    cfg = ft._Config(tuple(kinds), channels, 40, 2, "euler", ft._ballast_index(ac), st, jacobian)
-    data_np, _ = ft._segments(records, channels, 40, {})
+    cfg = fs.FitConfig(tuple(kinds), channels, 40, 2, "euler", fp.ballast_index(ac), st, jacobian)
+    data_np, _ = fs.segments(records, channels, 40, {})
     S = data_np["dt"].shape[0]
     cat = lambda f: np.concatenate([getattr(b, f) for b in blocks])  # noqa: E731
     pdata = dict(nominal=jnp.asarray(cat("nominal")), scale=jnp.asarray(cat("scale")),
@@ -103,7 +105,7 @@ def normal_equation_throughput(ac, records, jacobian):
     data = {k: jnp.asarray(v) for k, v in data_np.items()}
     x = jnp.asarray(np.random.default_rng(0).normal(0, 0.1, st + 10 * S))
     # a jit of its own, so that its compile time is measured even after the fits compiled the same program
-    normal_equations = jax.jit(ft._normal_equations_impl, static_argnames=("cfg",), compiler_options=compiler_options())
+    normal_equations = jax.jit(fs.normal_equations_impl, static_argnames=("cfg",), compiler_options=compiler_options())
     fn = lambda x: normal_equations(x, data, pdata, ac, jf.ISA(), jnp.asarray(1.0), jnp.asarray(False),  # noqa
                                     cfg=cfg)
     first, run = timed(fn, x)

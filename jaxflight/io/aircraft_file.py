@@ -178,15 +178,8 @@ def _control_mix(chk: FieldChecker, spec: dict, key: str, where: str, scale: flo
 _NO_AERO = CoefficientTable.constant_drag("none", 0.0)
 
 
-def aircraft_from_dict(data: dict[str, Any], source: str = "<dict>") -> Aircraft:
-    """Build an ``Aircraft`` from a parsed aircraft file (see the module doc for the format).
-
-    Raises:
-      AircraftFileError: naming ``source`` and the offending field.
-    """
-    chk = FieldChecker(source, AircraftFileError)
-    chk.known(data, _TOP_FIELDS, "")
-    name = chk.string(data, "name", "")
+def _read_units(chk: FieldChecker, data: dict) -> dict:
+    """The [units] table: unit name -> SI factor for length, mass, angle and the optional units."""
     units = chk.table(data, "units", "")
     chk.known(units, set(_UNIT_FIELDS) | set(_OPTIONAL_UNIT_FIELDS), "units.")
     scale = {}
@@ -200,7 +193,63 @@ def aircraft_from_dict(data: dict[str, Any], source: str = "<dict>") -> Aircraft
         if unit not in options:
             chk.fail(f"units.{key}", f"unknown unit {unit!r}; use one of {', '.join(options)}")
         scale[key] = options[unit]
+    return scale
+
+
+def _read_element(chk: FieldChecker, spec: dict, index: int, tables: dict, scale: dict, cols: dict):
+    """Entry ``index`` of [[elements]]: appends its SI columns to ``cols``; returns (name, its table)."""
     length, mass_unit, angle = scale["length"], scale["mass"], scale["angle"]
+    where = f"elements[{index}]."
+    chk.known(spec, _ELEMENT_FIELDS, where)
+    name = chk.string(spec, "name", where, default=f"element{index}")
+    cols["mass"].append(chk.number(spec, "mass", where, positive=True) * mass_unit)
+    cols["position"].append(chk.vector(spec, "position", where, 3) * length)
+    cols["inertia"].append(chk.vector(spec, "inertia", where, 3, nonnegative=True) * mass_unit * length**2)
+    cols["incidence"].append(chk.number(spec, "incidence", where, 0.0) * angle)
+    cols["dihedral"].append(chk.number(spec, "dihedral", where, 0.0) * angle)
+    if "drag_coefficient" in spec and "table" in spec:
+        chk.fail(f"{where}drag_coefficient", "give either 'table' or 'drag_coefficient', not both")
+    if "drag_coefficient" in spec:
+        cd = chk.number(spec, "drag_coefficient", where, nonnegative=True)
+        table = CoefficientTable.constant_drag(f"drag {cd}", cd)
+    else:
+        tname = chk.string(spec, "table", where)
+        if tname == "none":
+            table = _NO_AERO
+        elif tname not in tables:
+            chk.fail(f"{where}table", f"no table named {tname!r}; defined: {', '.join(sorted(tables)) or 'none'}")
+        else:
+            table = tables[tname]
+    has_aero = table is not _NO_AERO
+    cols["area"].append(chk.number(spec, "area", where, None if has_aero else 0.0,
+                                   positive=has_aero, nonnegative=True) * length**2)
+    cols["deflection"].append(_control_mix(chk, spec, "deflection", where, 1.0))
+    cols["rotation"].append(_control_mix(chk, spec, "rotation", where, angle))
+    cols["stall"].append(float(chk.boolean(spec, "stall_warning", where, False)))
+    if "span_efficiency" in spec and "aspect_ratio" not in spec:
+        chk.fail(f"{where}span_efficiency", "needs aspect_ratio too (a finite wing); add it or remove this")
+    aspect = chk.number(spec, "aspect_ratio", where, 0.0, positive="aspect_ratio" in spec)
+    if aspect > 0.0 and (table is _NO_AERO or not np.any(table.cl)):
+        chk.fail(f"{where}aspect_ratio", "only a lifting element (a table with C_L) can have a finite-wing "
+                 "aspect ratio; remove it from this drag-only element")
+    efficiency = chk.number(spec, "span_efficiency", where, 1.0, positive=True)
+    if efficiency > 1.0:
+        chk.fail(f"{where}span_efficiency", f"must be in (0, 1] (1: elliptic loading), got {efficiency}")
+    cols["aspect_ratio"].append(aspect)
+    cols["span_efficiency"].append(efficiency)
+    return name, table
+
+
+def aircraft_from_dict(data: dict[str, Any], source: str = "<dict>") -> Aircraft:
+    """Build an ``Aircraft`` from a parsed aircraft file (see the module doc for the format).
+
+    Raises:
+      AircraftFileError: naming ``source`` and the offending field.
+    """
+    chk = FieldChecker(source, AircraftFileError)
+    chk.known(data, _TOP_FIELDS, "")
+    name = chk.string(data, "name", "")
+    scale = _read_units(chk, data)
 
     aero_spec = chk.table(data, "aerodynamics", "", required=False)
     chk.known(aero_spec, _AERODYNAMICS_FIELDS, "aerodynamics.")
@@ -227,45 +276,9 @@ def aircraft_from_dict(data: dict[str, Any], source: str = "<dict>") -> Aircraft
         "aspect_ratio", "span_efficiency")}
     element_tables, names = [], []
     for i, spec in enumerate(elements):
-        where = f"elements[{i}]."
-        chk.known(spec, _ELEMENT_FIELDS, where)
-        names.append(chk.string(spec, "name", where, default=f"element{i}"))
-        cols["mass"].append(chk.number(spec, "mass", where, positive=True) * mass_unit)
-        cols["position"].append(chk.vector(spec, "position", where, 3) * length)
-        cols["inertia"].append(chk.vector(spec, "inertia", where, 3, nonnegative=True) * mass_unit * length**2)
-        cols["incidence"].append(chk.number(spec, "incidence", where, 0.0) * angle)
-        cols["dihedral"].append(chk.number(spec, "dihedral", where, 0.0) * angle)
-        if "drag_coefficient" in spec and "table" in spec:
-            chk.fail(f"{where}drag_coefficient", "give either 'table' or 'drag_coefficient', not both")
-        if "drag_coefficient" in spec:
-            cd = chk.number(spec, "drag_coefficient", where, nonnegative=True)
-            table = CoefficientTable.constant_drag(f"drag {cd}", cd)
-        else:
-            tname = chk.string(spec, "table", where)
-            if tname == "none":
-                table = _NO_AERO
-            elif tname not in tables:
-                chk.fail(f"{where}table", f"no table named {tname!r}; defined: {', '.join(sorted(tables)) or 'none'}")
-            else:
-                table = tables[tname]
-        has_aero = table is not _NO_AERO
-        cols["area"].append(chk.number(spec, "area", where, None if has_aero else 0.0,
-                                       positive=has_aero, nonnegative=True) * length**2)
+        name_i, table = _read_element(chk, spec, i, tables, scale, cols)
+        names.append(name_i)
         element_tables.append(table)
-        cols["deflection"].append(_control_mix(chk, spec, "deflection", where, 1.0))
-        cols["rotation"].append(_control_mix(chk, spec, "rotation", where, angle))
-        cols["stall"].append(float(chk.boolean(spec, "stall_warning", where, False)))
-        if "span_efficiency" in spec and "aspect_ratio" not in spec:
-            chk.fail(f"{where}span_efficiency", "needs aspect_ratio too (a finite wing); add it or remove this")
-        aspect = chk.number(spec, "aspect_ratio", where, 0.0, positive="aspect_ratio" in spec)
-        if aspect > 0.0 and (table is _NO_AERO or not np.any(table.cl)):
-            chk.fail(f"{where}aspect_ratio", "only a lifting element (a table with C_L) can have a finite-wing "
-                     "aspect ratio; remove it from this drag-only element")
-        efficiency = chk.number(spec, "span_efficiency", where, 1.0, positive=True)
-        if efficiency > 1.0:
-            chk.fail(f"{where}span_efficiency", f"must be in (0, 1] (1: elliptic loading), got {efficiency}")
-        cols["aspect_ratio"].append(aspect)
-        cols["span_efficiency"].append(efficiency)
 
     tables = stack_tables(element_tables, cols["aspect_ratio"], cols["span_efficiency"])
     stall_alpha = stall_angles(element_tables, tables)
