@@ -14,7 +14,9 @@ Subpackages (read the tree to read the architecture):
 * ``identification``: flight records, manoeuvres, parameter fitting;
 * ``montecarlo``: scenarios, dispersions, chunked / sharded runs, statistics;
 * ``envs``: Brax environments (imports brax; not imported here);
-* ``io``: aircraft files, trajectory tables and plots; ``cli``: the command.
+* ``io``: aircraft files (one field checker), trajectory tables and plots;
+* ``export``: recorded flights to Tacview and FlightGear; ``viewer``: the browser viewer
+  (optional extra; not imported here); ``cli``: the command.
 """
 
 from importlib.metadata import PackageNotFoundError

@@ -14,8 +14,7 @@ import pytest  # noqa: E402
 
 import jaxflight as jf  # noqa: E402
 
-#: Named tolerances per dtype (relative), for comparisons against references.
-RTOL = {"float32": 2e-5, "float64": 1e-10}
+# Named tolerances: tests/tolerances.py.
 
 
 @pytest.fixture

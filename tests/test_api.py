@@ -7,10 +7,11 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 from jax.test_util import check_grads
+from tolerances import F64_IDENTITY, F64_REORDERED, F64_SHORT_CHAIN
 
 import jaxflight as jf
-from jaxflight.core import vecmath
 from jaxflight.core import stepping as sim
+from jaxflight.core import vecmath
 
 
 def random_states(key, n):
@@ -32,7 +33,7 @@ def test_vmap_over_1000_states_equals_unbatched(x64):
         lane = jax.tree_util.tree_map(lambda x: x[i], states)
         single = jf.step(aircraft, lane, controls, 0.01, integrator="semi_implicit")
         for a, b in zip(jax.tree_util.tree_leaves(single), jax.tree_util.tree_leaves(batched)):
-            np.testing.assert_allclose(np.asarray(a), np.asarray(b)[i], rtol=1e-13, atol=1e-13)
+            np.testing.assert_allclose(np.asarray(a), np.asarray(b)[i], rtol=F64_SHORT_CHAIN, atol=F64_SHORT_CHAIN)
     loads = jax.vmap(lambda s: jf.loads(aircraft, s, controls))(states)
     assert loads.force.shape == (1000, 3) and loads.alpha_deg.shape == (1000, 8) and loads.stall.shape == (1000,)
 
@@ -44,7 +45,7 @@ def test_vmap_over_aircraft(x64):
     state = jf.initial_state(altitude=1000.0, airspeed=50.0)
     out = jax.vmap(lambda a: jf.loads(a, state, jf.Controls()))(fleet)
     weight = -np.asarray(out.force[:, 2] - out.force_body[:, 2])  # world z of aero is body z here (level)
-    np.testing.assert_allclose(weight, float(base.mass) * 9.80665 * np.asarray(scales), rtol=1e-12)
+    np.testing.assert_allclose(weight, float(base.mass) * 9.80665 * np.asarray(scales), rtol=F64_IDENTITY)
 
 
 def test_second_call_with_new_values_does_not_recompile():
@@ -124,13 +125,13 @@ def test_controls_constant_schedule_and_function_agree(bourg64):
     b, _ = jf.rollout(bourg64, state, sched, 0.01, n)
     c, _ = jf.rollout(bourg64, state, lambda t, s: const, 0.01, n)
     for other in (b, c):
-        np.testing.assert_allclose(np.asarray(other.position), np.asarray(a.position), rtol=1e-14)
+        np.testing.assert_allclose(np.asarray(other.position), np.asarray(a.position), rtol=F64_REORDERED)
     # A schedule really is applied step by step: elevator up for the second half only.
     half = jf.Controls(throttle=jnp.full((n,), 0.5), elevator=jnp.where(jnp.arange(n) < n // 2, 0.0, -1.0))
     fn = lambda t, s: jf.Controls(throttle=0.5, elevator=jnp.where(t < (n // 2) * 0.01 - 1e-9, 0.0, -1.0))
     d, _ = jf.rollout(bourg64, state, half, 0.01, n)
     e, _ = jf.rollout(bourg64, state, fn, 0.01, n)
-    np.testing.assert_allclose(np.asarray(d.angular_velocity), np.asarray(e.angular_velocity), rtol=1e-12)
+    np.testing.assert_allclose(np.asarray(d.angular_velocity), np.asarray(e.angular_velocity), rtol=F64_IDENTITY)
 
 
 def test_record_every_and_trajectory_times(bourg64):
@@ -138,8 +139,8 @@ def test_record_every_and_trajectory_times(bourg64):
     final, traj = jf.rollout(bourg64, state, jf.Controls(throttle=0.5), 0.01, 60, record_every=20)
     assert traj.position.shape == (3, 3)
     _, every = jf.rollout(bourg64, state, jf.Controls(throttle=0.5), 0.01, 60)
-    np.testing.assert_allclose(np.asarray(traj.position), np.asarray(every.position)[19::20], rtol=1e-13)
-    np.testing.assert_allclose(np.asarray(final.position), np.asarray(every.position)[-1], rtol=1e-13)
+    np.testing.assert_allclose(np.asarray(traj.position), np.asarray(every.position)[19::20], rtol=F64_SHORT_CHAIN)
+    np.testing.assert_allclose(np.asarray(final.position), np.asarray(every.position)[-1], rtol=F64_SHORT_CHAIN)
     with pytest.raises(ValueError, match="multiple of record_every"):
         jf.rollout(bourg64, state, jf.Controls(), 0.01, 50, record_every=20)
 
@@ -190,7 +191,7 @@ def test_diverging_lane_is_frozen_at_last_finite_state():
                                                 (-0.7, 0.2, 2.9), (1.2, -1.0, -2.0)])
 def test_attitude_conversion_round_trip_and_meaning(x64, roll, pitch, heading):
     q = jf.quaternion_from_euler(roll, pitch, heading)
-    np.testing.assert_allclose(jf.euler_from_quaternion(q), (roll, pitch, heading), atol=1e-12)
+    np.testing.assert_allclose(jf.euler_from_quaternion(q), (roll, pitch, heading), atol=F64_IDENTITY)
     nose = np.asarray(vecmath.stack(vecmath.quat_rotate(tuple(q), (1.0, 0.0, 0.0))))
     left_wing = np.asarray(vecmath.stack(vecmath.quat_rotate(tuple(q), (0.0, 1.0, 0.0))))
     assert nose[2] == pytest.approx(math.sin(pitch))  # pitch up: nose up

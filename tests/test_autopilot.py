@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 import jaxflight as jf
+from jaxflight.analysis.trim_cache import trimmed_gains
 from jaxflight.control.autopilot import (
     AutopilotState,
     AutopilotTargets,
@@ -15,7 +16,6 @@ from jaxflight.control.autopilot import (
     autopilot_rollout,
     flight_angles,
 )
-from jaxflight.analysis.trim_cache import trimmed_gains
 from jaxflight.core.dispersion import Dispersion, apply_dispersion
 
 G = trimmed_gains(jf.bourg(), 55.0, 1000.0)

@@ -9,6 +9,7 @@ import math
 import jax
 import numpy as np
 import pytest
+from tolerances import SIX_DIGITS_ATOL
 
 import jaxflight as jf
 
@@ -49,7 +50,7 @@ def test_mass_properties_are_jsbsim_c172x_loaded(c172):
     # model splits into two 40 lb halves at +-144 in: the CG moves by 80 * 144 / 2480 in, the inertia by < 0.5 %)
     np.testing.assert_allclose([-cg_in[0], -cg_in[1], cg_in[2]],
                                [45.48951612903226, 4.22741935483871 - 80.0 * 144.0 / 2480.0, 35.42701612903226],
-                               rtol=0, atol=1e-3)  # the file keeps 6 significant digits
+                               rtol=0, atol=SIX_DIGITS_ATOL)  # the file keeps 6 significant digits
     inertia = np.diag(np.asarray(c172.inertia)) / (SLUG * FT * FT)
     np.testing.assert_allclose(inertia, [2095.7348788760423, 1505.011877980948, 3150.439300659332], rtol=5e-3)
 

@@ -11,12 +11,12 @@ import subprocess
 import sys
 
 import numpy as np
+from tolerances import CODEGEN_LOADS_RTOL, CODEGEN_ROLLOUT_RTOL
 
 from jaxflight.core.compilation import xla_has_classic_emitters
 
 LANES, STEPS = 64, 100
-LOADS_RTOL = {"float32": 2e-5, "float64": 1e-11}
-ROLLOUT_RTOL = {"float32": 2e-4, "float64": 1e-9}  # 100 steps: rounding differences grow a little
+LOADS_RTOL, ROLLOUT_RTOL = CODEGEN_LOADS_RTOL, CODEGEN_ROLLOUT_RTOL
 
 _CASE = f"""
 import json, sys

@@ -16,6 +16,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from tolerances import ACMI_ANGLE_ATOL_DEG, ACMI_DECIMALS, ACMI_POSITION_ATOL_M
 from viewer_fixtures import make_montecarlo_folder
 
 import jaxflight as jf
@@ -213,8 +214,7 @@ def _transform(kv: dict, g: dict) -> tuple:
     return tuple(parts)
 
 
-#: What the writer's stated rounding allows: 7 decimals of a degree (<= 0.6 cm), 2 of a metre and of a degree.
-POS_TOL_M, ANGLE_TOL_DEG = 0.012, 0.0051
+POS_TOL_M, ANGLE_TOL_DEG = ACMI_POSITION_ATOL_M, ACMI_ANGLE_ATOL_DEG
 
 
 def test_simulate_acmi_parses_back_to_the_trajectory(tmp_path):
@@ -229,7 +229,7 @@ def test_simulate_acmi_parses_back_to_the_trajectory(tmp_path):
     assert (float(g["ReferenceLongitude"]), float(g["ReferenceLatitude"])) == (13.0, 52.0)
     table = np.load(out / "trajectory.npz")
     times = table["time"]
-    assert sorted(acmi_file["frames"]) == pytest.approx(list(times), abs=1e-3)
+    assert sorted(acmi_file["frames"]) == pytest.approx(list(times), abs=ACMI_DECIMALS)
     ref = GeoReference(52.5, 13.4, 35.0)
     assert set(acmi_file["first"]) == {"1", "2", "3"}
     for kv in acmi_file["first"].values():
@@ -247,7 +247,8 @@ def test_simulate_acmi_parses_back_to_the_trajectory(tmp_path):
             assert 0.0 <= yaw < 360.0
             assert (yaw - table["heading_deg"][lane, k] + 180.0) % 360.0 - 180.0 == pytest.approx(0.0,
                                                                                                 abs=ANGLE_TOL_DEG)
-            assert float(frame[format(lane + 1, "x")]["TAS"]) == pytest.approx(table["airspeed"][lane, k], abs=1e-3)
+            tas = float(frame[format(lane + 1, "x")]["TAS"])
+            assert tas == pytest.approx(table["airspeed"][lane, k], abs=ACMI_DECIMALS)
 
 
 @pytest.fixture(scope="module")
@@ -270,7 +271,7 @@ def test_montecarlo_sampled_lanes_to_acmi(mc_folder, tmp_path):
     colors = [parsed["first"][i]["Color"] for i in ids]
     assert colors == [acmi.OUTCOME_COLORS[o] for o in ("nominal", "stall", "ground", "load_factor")]
     for k, t in enumerate(sorted(parsed["frames"])):
-        assert t == pytest.approx(arrays["sample_time"][k], abs=1e-3)
+        assert t == pytest.approx(arrays["sample_time"][k], abs=ACMI_DECIMALS)
         for i, oid in enumerate(ids):
             lon, lat, alt, roll, pitch, yaw = _transform(parsed["frames"][t][oid], g)
             np.testing.assert_allclose(ref.to_world(lon, lat, alt), state[k, i, :3], atol=POS_TOL_M)

@@ -17,6 +17,7 @@ import math
 import jax
 import numpy as np
 import pytest
+from tolerances import F64_IDENTITY, F64_REORDERED, F64_SHORT_CHAIN, FIT_PREDICTION_ATOL
 
 import jaxflight as jf
 from jaxflight.core.aero import thrust_force
@@ -115,11 +116,12 @@ def test_fitted_aircraft_matches_parameters_and_writes(synthetic, fits, tmp_path
     res = fits[0]
     with jax.enable_x64(True):
         fitted = jf.load_aircraft(write_aircraft(res.aircraft, tmp_path / "fitted.toml"))
-        np.testing.assert_allclose(float(fitted.mass), res.params["mass"], rtol=1e-12)
+        np.testing.assert_allclose(float(fitted.mass), res.params["mass"], rtol=F64_IDENTITY)
         np.testing.assert_allclose(np.asarray(fitted.cg), [res.params["cg_x"], res.params["cg_y"],
-                                                           res.params["cg_z"]], atol=1e-12)
+                                                           res.params["cg_z"]], atol=F64_IDENTITY)
         ratio = np.asarray(fitted.tables.cl[0]) / np.where(ac.tables.cl[0] == 0, 1, np.asarray(ac.tables.cl[0]))
-        np.testing.assert_allclose(ratio[np.asarray(ac.tables.cl[0]) != 0], res.params["cl_scale[wing]"], rtol=1e-12)
+        np.testing.assert_allclose(ratio[np.asarray(ac.tables.cl[0]) != 0], res.params["cl_scale[wing]"],
+                                   rtol=F64_IDENTITY)
     # residual bookkeeping: one prediction per sample of every measured channel
     for rec, pred in zip(res.records, res.predictions):
         assert set(pred) == set(rec.outputs)
@@ -175,16 +177,16 @@ def test_apply_parameters_sets_mass_cg_inertia():
         new = ft.apply_parameters(ac, {"mass": 1.02 * float(ac.mass), "cg_x": target_cg[0], "cg_y": target_cg[1],
                                        "cg_z": target_cg[2], "Ixx": target_i[0], "Iyy": target_i[1],
                                        "Izz": target_i[2], "thrust_scale": 1.25})
-        np.testing.assert_allclose(float(new.mass), 1.02 * float(ac.mass), rtol=1e-13)
-        np.testing.assert_allclose(np.asarray(new.cg), target_cg, atol=1e-12)
-        np.testing.assert_allclose(np.diag(np.asarray(new.inertia)), target_i, rtol=1e-12)
+        np.testing.assert_allclose(float(new.mass), 1.02 * float(ac.mass), rtol=F64_SHORT_CHAIN)
+        np.testing.assert_allclose(np.asarray(new.cg), target_cg, atol=F64_IDENTITY)
+        np.testing.assert_allclose(np.diag(np.asarray(new.inertia)), target_i, rtol=F64_IDENTITY)
         # only the ballast element (the fuselage: drag only, no lift) moved; lifting elements stay put
         moved = np.any(np.asarray(new.element_position) != np.asarray(ac.element_position), axis=1)
         assert moved.tolist() == [n == "fuselage" for n in ac.element_names]
         # the propeller's thrust scales by the factor at every speed (power and static thrust together)
         for v in (0.0, 30.0, 60.0):
             np.testing.assert_allclose(float(thrust_force(new, 0.8, 1.0, v)), 1.25 * float(thrust_force(ac, 0.8, 1.0, v)),
-                                       rtol=1e-12)
+                                       rtol=F64_IDENTITY)
         with pytest.raises(ft.FitError, match="cl_scale\\[nope\\]"):
             ft.apply_parameters(ac, {"cl_scale[nope]": 1.0})
 
@@ -311,9 +313,7 @@ def test_input_signals():
 
 #: noise of the "noise-free" records below (a FlightRecord states a positive noise per channel)
 TINY_NOISE = 1e-9
-#: how closely the fit's simulated outputs reproduce the measurement model on noise-free
-#: records from the same aircraft (float64 rounding through 8 s of flight)
-PREDICTION_TOL = 1e-7
+PREDICTION_TOL = FIT_PREDICTION_ATOL
 
 
 def test_fit_predictions_are_the_measurement_model(synthetic):
@@ -374,7 +374,7 @@ def test_write_aircraft_roundtrip(tmp_path, variant):
         ac = jf.bourg(variant)
         back = jf.load_aircraft(write_aircraft(ac, tmp_path / "a.toml"))
         for a, b in zip(jax.tree_util.tree_leaves(ac), jax.tree_util.tree_leaves(back)):
-            np.testing.assert_allclose(np.asarray(a), np.asarray(b), rtol=1e-14, atol=1e-14)
+            np.testing.assert_allclose(np.asarray(a), np.asarray(b), rtol=F64_REORDERED, atol=F64_REORDERED)
         assert back.element_names == ac.element_names
         # a drag-only element and a renamed aircraft survive too
         drag = ac.replace(tables=ac.tables.replace(cd=ac.tables.cd.at[7].set(0.3)))
@@ -402,7 +402,7 @@ def test_cli_fit_end_to_end(synthetic, tmp_path, capsys):
     summary = json.loads((tmp_path / "fitted_fit.json").read_text())
     # the written aircraft carries the fitted mass, which is consistent with the truth within the
     # reported uncertainty and closer to it than the nominal
-    assert float(fitted.mass) == pytest.approx(summary["params"]["mass"], rel=1e-12)
+    assert float(fitted.mass) == pytest.approx(summary["params"]["mass"], rel=F64_IDENTITY)
     assert abs(summary["params"]["mass"] - truth_p["mass"]) < 4.0 * summary["std"]["mass"]
     assert abs(summary["params"]["mass"] - truth_p["mass"]) < abs(summary["nominal"]["mass"] - truth_p["mass"])
     for suffix in ("_fit.json", "_loss.png", "_residuals_elevator_3211.png", "_residuals_throttle_doublet.png"):

@@ -17,6 +17,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 import scipy.optimize
+from tolerances import F64_IDENTITY, F64_JACOBIAN_MODES, FINITE_DIFFERENCE_ATOL, FINITE_DIFFERENCE_RTOL
 
 import jaxflight as jf
 from jaxflight.core.compilation import compiler_options
@@ -115,8 +116,8 @@ def test_trim_points_are_steady_under_core_loads(aircraft):
         np.testing.assert_allclose(np.asarray(ld.force) / float(aircraft.mass), np.cross(omega_w, v), atol=1e-9)
         np.testing.assert_allclose(np.asarray(ld.moment), np.cross(omega_b, inertia @ omega_b), atol=1e-7)
         # climb angle and turn rate of the state are the requested ones
-        np.testing.assert_allclose(math.asin(v[2] / np.linalg.norm(v)), float(p.flight_path_angle), atol=1e-12)
-        np.testing.assert_allclose(-omega_w[2], float(p.turn_rate), atol=1e-12)
+        np.testing.assert_allclose(math.asin(v[2] / np.linalg.norm(v)), float(p.flight_path_angle), atol=F64_IDENTITY)
+        np.testing.assert_allclose(-omega_w[2], float(p.turn_rate), atol=F64_IDENTITY)
         assert not bool(ld.stall)
 
 
@@ -140,8 +141,8 @@ def test_residual_jacobian_is_the_core_derivative(aircraft):
         h = 1e-6
         central = np.stack([(np.asarray(f(jnp.asarray(x + h * e))) - np.asarray(f(jnp.asarray(x - h * e)))) / (2 * h)
                             for e in np.eye(7)], axis=1)
-        np.testing.assert_allclose(jac, central, rtol=1e-5, atol=1e-6)
-        np.testing.assert_allclose(jax.jacrev(f)(jnp.asarray(x)), jac, rtol=1e-10, atol=1e-10)
+        np.testing.assert_allclose(jac, central, rtol=FINITE_DIFFERENCE_RTOL, atol=FINITE_DIFFERENCE_ATOL)
+        np.testing.assert_allclose(jax.jacrev(f)(jnp.asarray(x)), jac, rtol=F64_JACOBIAN_MODES, atol=F64_JACOBIAN_MODES)
 
 
 # --- 3. agreement with scipy.optimize.root ------------------------------------------------------
@@ -316,12 +317,14 @@ def test_linearization_matches_finite_differences_of_core_model(aircraft):
         e = np.zeros(12)
         e[j] = steps[j]
         col = (_f12_core(aircraft, x0 + e, u0) - _f12_core(aircraft, x0 - e, u0)) / (2 * steps[j])
-        np.testing.assert_allclose(np.asarray(model.A)[:, j], col, rtol=1e-5, atol=1e-6)
+        np.testing.assert_allclose(np.asarray(model.A)[:, j], col, rtol=FINITE_DIFFERENCE_RTOL,
+                                   atol=FINITE_DIFFERENCE_ATOL)
     for j in (0, 2, 3):  # throttle, elevator, rudder (aileron sits on its table kink at 0)
         e = np.zeros(5)
         e[j] = 1e-6
         col = (_f12_core(aircraft, x0, u0 + e) - _f12_core(aircraft, x0, u0 - e)) / 2e-6
-        np.testing.assert_allclose(np.asarray(model.B)[:, j], col, rtol=1e-5, atol=1e-6)
+        np.testing.assert_allclose(np.asarray(model.B)[:, j], col, rtol=FINITE_DIFFERENCE_RTOL,
+                                   atol=FINITE_DIFFERENCE_ATOL)
 
 
 def test_modes_are_the_classic_five(aircraft):

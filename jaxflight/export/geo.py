@@ -1,6 +1,6 @@
 """Flat-earth world positions to geodetic longitude / latitude / altitude, and back.
 
-jaxflight's world is flat (DESIGN.md): x North, y West, z Up [m], heading 0 along +x. Viewers
+jaxflight's world is flat (docs/design.md, Conventions): x North, y West, z Up [m], heading 0 along +x. Viewers
 that live on a globe (Tacview, FlightGear) need geodetic coordinates, so the world origin is
 pinned to a reference point and the horizontal plane is laid onto the WGS-84 ellipsoid around it
 with a local equirectangular mapping::

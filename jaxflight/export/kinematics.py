@@ -1,6 +1,6 @@
 """Host-side (NumPy) kinematics shared by the exports and the viewer: frames, air angles, Euler rates.
 
-Frames (DESIGN.md): world x North, y West, z Up; body x forward, y port, z up; quaternions
+Frames (docs/design.md, Conventions): world x North, y West, z Up; body x forward, y port, z up; quaternions
 (w, x, y, z) body -> world. Aerospace angles: roll + right wing down, pitch + nose up, heading
 + nose right. Everything broadcasts over leading axes (...).
 """
