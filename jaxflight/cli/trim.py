@@ -31,7 +31,6 @@ from pathlib import Path
 import numpy as np
 
 from jaxflight.cli import AIRCRAFT_HELP, aircraft_from_spec
-from jaxflight.core.status import TRIM_LIMITS
 
 _GRID_FLAGS = {
     "airspeed": ("m/s", "true airspeed"),
@@ -156,6 +155,7 @@ def run(args: argparse.Namespace) -> int:
 def _run(args, grids, axes, turn_name, modes_at, out_dir) -> int:
     from jaxflight.analysis import linearization as lin_mod
     from jaxflight.analysis import trimming as trim_mod
+    from jaxflight.core.status import TRIM_LIMITS
 
     aircraft = aircraft_from_spec(args.aircraft)
     mesh = np.meshgrid(*axes, indexing="ij")
