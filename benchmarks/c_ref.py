@@ -124,6 +124,11 @@ class CLib:
             fn.argtypes = [dp, ctypes.POINTER(ctypes.c_uint32), rp, rp, rp, rp, ctypes.c_long, ctypes.c_long,
                            ctypes.c_long, ctypes.c_double, rp]
             fn.restype = None
+            fn = getattr(self._lib, f"jf_mc_rollout_{sfx}")
+            ip = ctypes.POINTER(ctypes.c_int32)
+            fn.argtypes = [dp, dp, rp, rp, rp, ctypes.POINTER(ctypes.c_uint32), ip, ip, ctypes.c_long, ctypes.c_long,
+                           ctypes.c_long]
+            fn.restype = None
         self.block = self._lib.jf_block()
         self.fast_math = bool(self._lib.jf_fast_math())
 
@@ -180,6 +185,32 @@ class CLib:
             rp(state), rp(h), rp(v), rp(sc), n, int(k0), int(steps), float(dt), rp(out))
         return out
 
+    def montecarlo(self, inputs: dict, steps: int, k0: int = 0, dtype=np.float32) -> dict:
+        """Fly Monte Carlo lanes (``jf_lane.h``) ``steps`` steps from global step ``k0``.
+
+        ``inputs``: ``montecarlo_lane_inputs``' dict (not changed). Returns new arrays: y (13, n),
+        aux (7, n: Dryden state, altitude and airspeed integrals), events (n,) int32 bits and
+        first (4, n) int32 first-event steps (ground, stall, load factor, nonfinite; -1: never).
+        """
+        n = inputs["y"].shape[1]
+        lane = np.ascontiguousarray(inputs["lane"], dtype)
+        y = np.ascontiguousarray(inputs["y"], dtype).copy()
+        aux = np.ascontiguousarray(inputs["aux"], dtype).copy()
+        words = np.ascontiguousarray(inputs["words"], np.uint32)
+        events = np.ascontiguousarray(inputs["events"], np.int32).copy()
+        first = np.ascontiguousarray(inputs["first"], np.int32).copy()
+        if lane.shape != (MC_LANE_ROWS + 5 * inputs["n_el"], n) or y.shape != (13, n) or aux.shape != (7, n):
+            raise ValueError(f"inconsistent Monte Carlo inputs: lane {lane.shape}, y {y.shape}, aux {aux.shape}")
+        sfx, real = ("f32", ctypes.c_float) if np.dtype(dtype) == np.float32 else ("f64", ctypes.c_double)
+        dp, rp, ip = ctypes.POINTER(ctypes.c_double), ctypes.POINTER(real), ctypes.POINTER(ctypes.c_int32)
+        params = np.ascontiguousarray(inputs["params"], np.float64)
+        const = np.ascontiguousarray(inputs["const"], np.float64)
+        getattr(self._lib, f"jf_mc_rollout_{sfx}")(
+            params.ctypes.data_as(dp), const.ctypes.data_as(dp), lane.ctypes.data_as(rp), y.ctypes.data_as(rp),
+            aux.ctypes.data_as(rp), words.ctypes.data_as(ctypes.POINTER(ctypes.c_uint32)), events.ctypes.data_as(ip),
+            first.ctypes.data_as(ip), n, int(k0), int(steps))
+        return {"y": y, "aux": aux, "events": events, "first": first}
+
     @staticmethod
     def _check(y: np.ndarray, integrator: str):
         if integrator not in ("euler", "rk4"):
@@ -211,6 +242,99 @@ def turbulence_constants(severity: str) -> np.ndarray:
         raise ValueError(f"turbulence severity {severity!r}: use one of {', '.join(wind.W20)}")
     return np.concatenate([[wind.W20[severity]], wind.POE_ALTITUDE_FT,
                            np.asarray(wind.POE_SIGMA_FT_S[severity]) * wind.FT]).astype(np.float64)
+
+
+MC_LANE_ROWS = 17  #: jf_lane.h's per-lane rows before the 5 E element rows (LR_EL)
+#: AutopilotGains fields in jf_lane.h's order (MC_GAINS).
+MC_GAINS = ("trim_throttle", "trim_elevator", "trim_pitch", "k_altitude", "ki_altitude", "k_climb", "max_pitch",
+            "k_pitch", "k_pitch_rate", "k_airspeed", "ki_airspeed", "k_roll", "k_roll_rate", "k_heading", "max_roll",
+            "k_yaw_rate", "max_altitude_integral", "max_airspeed_integral")
+
+
+def montecarlo_lane_inputs(model, key, lanes: int) -> dict:
+    """The C Monte Carlo lane's inputs for lanes 0..lanes-1 of jaxflight's run keyed ``key``.
+
+    The ONE place that reads jaxflight's Monte Carlo internals: each lane is drawn by
+    ``model.init(key, lane)`` (a ``jaxflight.montecarlo.engine.LaneModel``), and its ``Flight``
+    (``model.flight``) gives the dispersion, the wind field, the autopilot and the event monitor;
+    the initial carry gives the state (air-relative speed already turned into ground speed), the
+    Dryden filter's stationary start and the autopilot's integrators. Supported: the autopilot
+    mode, Euler, instrumented (events), steady wind + gust + Dryden; anything else raises.
+
+    Returns dict of NumPy arrays: params (``pack``), const (jf_lane.h's MC_* layout; its last word
+    ablates parts for tests: 1 = no anti-windup), lane
+    ((17 + 5 E, n) float64 rows, LR_*), y (13, n), aux (7, n), words (2, n) uint32, events (n,),
+    first (4, n), n_el, plus steps / dt of the scenario.
+    """
+    import jax
+    import jax.numpy as jnp
+
+    from jaxflight.environment.wind import WindField
+    from jaxflight.montecarlo.scenario import EVENT_NAMES
+
+    if not model.autopilot or model.integrator != "euler" or not model.instrument:
+        raise ValueError("the C Monte Carlo lane flies the autopilot, explicit Euler and the event monitor only")
+    ac = model.aircraft
+    n_el = ac.num_elements
+    if not np.all(np.asarray(ac.area) > 0):
+        raise ValueError("the C Monte Carlo lane needs every element with an area (its element order is pack's)")
+
+    def one(lane):
+        lp, carry = model.init(key, lane)
+        fl = model.flight(lp)
+        d, w, ctl, atm = fl.dispersion, fl.environment, fl.controller, fl.atmosphere
+        f32 = lambda v: jnp.zeros((), jnp.float32) + v  # noqa: E731 - constants broadcast per lane
+        entry = lambda name, e, neutral: f32(neutral if getattr(d, name) is None or getattr(d, name)[e] is None  # noqa: E731
+                                             else getattr(d, name)[e])
+        ms = f32(1.0 if d.mass_scale is None else d.mass_scale)
+        inertia = ms * (1.0 if d.inertia_scale is None else d.inertia_scale)
+        cg = (0.0, 0.0, 0.0) if d.cg_offset is None else d.cg_offset
+        rows = [ms, inertia, f32(1.0 if d.thrust_scale is None else d.thrust_scale), *(f32(c) for c in cg),
+                f32(atm.temperature_offset), *(f32(c) for c in w.steady),
+                f32(0.0 if w.gust_amplitude is None else w.gust_amplitude),
+                f32(0.0 if w.gust_start is None else w.gust_start),
+                f32(1.0 if w.gust_duration is None else w.gust_duration), f32(w.turbulence_scale),
+                f32(ctl.targets.altitude), f32(ctl.targets.airspeed), f32(ctl.targets.heading)]
+        for name, neutral in (("cl_scale", 1.0), ("cl_offset", 0.0), ("cd_scale", 1.0), ("cd_offset", 0.0),
+                              ("incidence_offset", 0.0)):
+            rows += [entry(name, e, neutral) for e in range(n_el)]
+        y = carry.y
+        state = [*y.position, *y.velocity, *y.quaternion, *y.omega]
+        aux = [*carry.environment, carry.controller.altitude_integral, carry.controller.airspeed_integral]
+        tk = jnp.asarray(w.turbulence_key)
+        words = (jax.random.key_data(tk) if jnp.issubdtype(tk.dtype, jax.dtypes.prng_key) else tk).reshape(-1)[-2:]
+        events, first, _ = carry.monitor
+        return (jnp.stack(rows), jnp.stack([f32(v) for v in state]), jnp.stack([f32(v) for v in aux]),
+                words.astype(jnp.uint32), events, jnp.stack(first))
+
+    lane_rows, y, aux, words, events, first = (np.asarray(a) for a in jax.jit(jax.vmap(one))(
+        jnp.arange(lanes, dtype=jnp.int32)))
+    # the lane-independent parts: from lane 0's flight
+    fl = model.flight(model.init(key, jnp.int32(0))[0])
+    w, mon, gains = fl.environment, fl.monitor, fl.controller.gains
+    if not isinstance(w, WindField) or w.turbulence_key is None:
+        raise ValueError("the C Monte Carlo lane needs the Dryden turbulence on")
+    bits = {"ground": 1, "stall": 2, "load_factor": 4}
+    enabled = sum(b for name, b in bits.items() if name in mon.enabled)
+    stall_check = np.asarray(ac.stall_check, np.float64) > 0.5
+    stall_alpha = np.asarray(ac.stall_alpha, np.float64)
+    masks = []
+    d0 = fl.dispersion
+    masks.append([float(d0.cl_scale is not None or d0.cl_offset is not None or d0.cd_scale is not None
+                        or d0.cd_offset is not None)] * n_el)
+    if d0.incidence_offset is None:
+        masks.append([0.0] * n_el)
+    else:
+        masks.append([float(v is not None) for v in d0.incidence_offset])
+    const = np.concatenate([
+        [model.dt, mon.ground_altitude, mon.load_factor_min, mon.load_factor_max, mon.stop_mask & 7, enabled],
+        np.asarray(w.gust_direction, np.float64), [float(w.gust_amplitude is not None), 1.0],
+        turbulence_constants(w.severity), [float(getattr(gains, g)) for g in MC_GAINS], [n_el],
+        *masks, stall_check.astype(np.float64), stall_alpha[:, 0], stall_alpha[:, 1], [0.0]])
+    assert len(const) == 56 + 5 * n_el and tuple(EVENT_NAMES[:3]) == tuple(bits)
+    return {"params": pack(ac), "const": const, "lane": lane_rows.T.astype(np.float64), "y": y.T, "aux": aux.T,
+            "words": words.T, "events": events.astype(np.int32), "first": first.T.astype(np.int32), "n_el": n_el,
+            "steps": model.steps, "dt": model.dt}
 
 
 _LIBS: dict = {}
@@ -286,7 +410,7 @@ def vector_report(march: str = "native", extra_flags=()) -> dict:
     Compiles ``jf_ref.c`` with ``base_flags(march)`` and ``extra_flags`` (any ``-march`` gcc knows: ``znver3``,
     ``skylake-avx512``, ... cross-compile and report as well) and maps each
     "loop vectorized using B byte vectors" line to the ``FOR_LANES`` loop it belongs to (gcc
-    names a loop by its header's line or its body's first line; a window of three lines that
+    names a loop by its header's line or by a line of its body: a window of up to 12 lines that
     stops at the next loop). Returns dict(march, flags, loops=[dict(header, line, text,
     vector_bytes)], scalar=[the loops with vector_bytes 0], narrow=[loops vectorised at less
     than the target's full width, 64 bytes on AVX-512 with the 512-bit preference, else 32]).
@@ -309,8 +433,8 @@ def vector_report(march: str = "native", extra_flags=()) -> dict:
     full = 64 if "-mprefer-vector-width=512" in flags else 32
     rows = []
     for k, (header, line, text) in enumerate(loops):
-        nxt = loops[k + 1][1] if k + 1 < len(loops) and loops[k + 1][0] == header else line + 3
-        width = max((found.get((header, ln), 0) for ln in range(line, min(line + 3, nxt))), default=0)
+        nxt = loops[k + 1][1] if k + 1 < len(loops) and loops[k + 1][0] == header else line + 12
+        width = max((found.get((header, ln), 0) for ln in range(line, min(line + 12, nxt))), default=0)
         rows.append(dict(header=header, line=line, text=text, vector_bytes=width))
     return dict(march=march, flags=" ".join(flags), loops=rows, full_bytes=full,
                 scalar=[r for r in rows if r["vector_bytes"] == 0],

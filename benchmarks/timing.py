@@ -67,6 +67,12 @@ def machine_info() -> dict:
                 load_average_start=load_average())
 
 
+def isa_class(info: dict | None = None) -> str:
+    """"avx512" (AVX-512F), "avx2" or "other": the CPU class that CPU-dependent baselines are keyed by."""
+    isa = (info or machine_info())["cpu_isa"]
+    return "avx512" if "avx512f" in isa else "avx2" if "avx2" in isa else "other"
+
+
 def machine_slug(info: dict) -> str:
     """A file-name-safe name for the machine: CPU model and core count, e.g. ``intel-xeon-processor-2cpu``."""
     name = re.sub(r"\((r|tm)\)", "", info.get("cpu_model", "cpu").lower())

@@ -16,7 +16,7 @@ import pytest
 
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
-from benchmarks import gate, report, suite  # noqa: E402
+from benchmarks import gate, report, suite, timing  # noqa: E402
 
 from jaxflight.cli import bench as cli_bench  # noqa: E402
 
@@ -53,17 +53,52 @@ def test_gate_command_records_and_checks(tmp_path, capsys):
     base = tmp_path / "baseline.json"
     # the step check only (the overhead and gradient checks compile a Monte Carlo kernel and a
     # gradient: minutes under the suite's compiler flags; their rule is tested on its own below)
-    assert gate.main(["--record", "--baseline", str(base), "--rounds", "2", "--checks", "step"]) == 0
+    assert gate.main(["--record", "--baseline", str(base), "--rounds", "2", "--runs", "1", "--checks", "step"]) == 0
     doc = json.loads(base.read_text())
-    assert doc["ratio"] > 0 and doc["N"] == 16384 and doc["dtype"] == "float32" and doc["threshold"] == 0.7
-    assert "overhead" not in doc and "gradient" not in doc
+    cls = timing.isa_class()
+    entry = doc["classes"][cls]
+    assert entry["ratio"] > 0 and entry["N"] == 16384 and entry["dtype"] == "float32" and entry["threshold"] == 0.7
+    assert set(entry["ratios"]) == {"step"} and "overhead" not in entry and "gradient" not in entry
     assert gate.main(["--baseline", str(base), "--rounds", "2", "--checks", "step"]) == 0
-    doc["ratio"] *= 3.0  # as if jaxflight had been 3x faster relative to C when the baseline was taken
+    entry["ratios"]["step"] *= 3.0  # as if jaxflight had been 3x faster relative to C when the baseline was taken
     base.write_text(json.dumps(doc))
     assert gate.main(["--baseline", str(base), "--rounds", "1", "--checks", "step"]) == 1
     assert "FAIL" in capsys.readouterr().out
+    # the baseline of another CPU class is used with a note, and still fails
+    other = "avx512" if cls != "avx512" else "avx2"
+    base.write_text(json.dumps({"format": 2, "classes": {other: entry}}))
+    assert gate.main(["--baseline", str(base), "--rounds", "1", "--checks", "step"]) == 1
+    out = capsys.readouterr().out
+    assert f"NOTE: no {cls} baseline for step" in out and "FAIL" in out
     with pytest.raises(SystemExit):
         gate.main(["--baseline", str(base), "--checks", "step,speed"])
+
+
+def test_baseline_lookup_by_cpu_class():
+    old = {"ratio": 0.9, "overhead": {"montecarlo": 0.15}}  # the single-entry format: the AVX-512 Xeon's
+    assert gate.baseline_classes(old) == {"avx512": old}
+    doc = {"classes": {"avx512": old, "avx2": {"ratios": {"step": 1.2, "lanes": 0.5}}}}
+    lines = []
+    assert gate.baseline_value(doc, "avx2", gate._ratio_of("step"), "step", lines.append) == 1.2 and not lines
+    assert gate.baseline_value(doc, "avx512", gate._ratio_of("step"), "step", lines.append) == 0.9 and not lines
+    # avx512 has no per-lane baseline: the avx2 one, said
+    assert gate.baseline_value(doc, "avx512", gate._ratio_of("lanes"), "lanes", lines.append) == 0.5
+    assert "NOTE: no avx512 baseline for lanes" in lines[0] and "avx2" in lines[0]
+    getter = lambda e: e.get("overhead", {}).get("montecarlo")  # noqa: E731
+    assert gate.baseline_value(doc, "avx2", getter, "montecarlo", lines.append) == 0.15 and "avx512" in lines[1]
+    assert gate.baseline_value(doc, "avx2", lambda e: e.get("nothing"), "x", lines.append) is None
+    assert timing.isa_class({"cpu_isa": ["avx2", "fma", "avx512f"]}) == "avx512"
+    assert timing.isa_class({"cpu_isa": ["avx2", "fma"]}) == "avx2"
+
+
+def test_gate_refuses_a_scalar_reference(monkeypatch, capsys):
+    from benchmarks import c_ref
+
+    report = c_ref.vector_report("znver3", extra_flags=["-fno-tree-loop-vectorize", "-fno-openmp-simd"])
+    monkeypatch.setattr(c_ref, "vector_report", lambda *a, **k: report)
+    assert gate.main(["--rounds", "1", "--checks", "step"]) == 2
+    err = capsys.readouterr().err
+    assert "refusing to compare" in err and "not native" in err and "FOR_LANES" in err
 
 
 def test_gradient_check_fails_on_a_slower_gradient_and_retries_once(monkeypatch):
@@ -88,13 +123,17 @@ def test_gradient_check_fails_on_a_slower_gradient_and_retries_once(monkeypatch)
 
 def test_committed_baseline_holds_every_check():
     doc = json.loads(gate.BASELINE.read_text())
-    assert set(doc["overhead"]) == set(gate.OVERHEAD_PARTS) and 0 < doc["gradient"] < 1
+    for cls in ("avx512", "avx2"):
+        entry = doc["classes"][cls]
+        assert set(gate.OVERHEAD_PARTS) <= set(entry["overhead"]) and 0 < entry["gradient"] < 1, cls
+    assert set(doc["classes"]["avx2"]["ratios"]) >= set(gate.RATIO_PARTS)
 
 
 def test_committed_baseline_is_a_ratio_for_the_gate_case():
     doc = json.loads(gate.BASELINE.read_text())
-    assert doc["N"] == gate.N and doc["dtype"] == gate.DTYPE and doc["integrator"] == gate.INTEGRATOR
-    assert doc["ratio"] == pytest.approx(doc["jaxflight_steps_per_s"] / doc["c_steps_per_s"])
+    for cls, entry in doc["classes"].items():
+        assert entry["N"] == gate.N and entry["dtype"] == gate.DTYPE and entry["integrator"] == gate.INTEGRATOR
+        assert entry["ratio"] == pytest.approx(entry["jaxflight_steps_per_s"] / entry["c_steps_per_s"]), cls
 
 
 def test_readme_block_is_generated_from_the_committed_results():

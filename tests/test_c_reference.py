@@ -213,3 +213,63 @@ def test_turbulence_matches_jaxflight():
     assert _err(lib.turbulence("moderate", words, st, h, v, sc, k0 + 1, steps, dt), out) > 0.01
     st = np.ascontiguousarray(s0)
     assert _err(lib.turbulence("severe", words, st, h, v, sc, k0, steps, dt), out) > 0.01
+
+
+def test_montecarlo_lane_matches_jaxflight():
+    """Mode (b): 64 lanes of the default scenario (PID autopilot, steady wind, a 1-cosine gust, Dryden
+    turbulence, the Dispersion, ISA offsets, events), 10 s, flown by jaxflight's LaneModel and by
+    jf_lane.h from the same draws (``c_ref.montecarlo_lane_inputs``). The gust starts within the 10 s
+    here and the load-factor band is narrowed so that events happen.
+
+    Tolerance (float32 on both sides): positions 1e-2 m, velocities 5e-3 m/s, quaternion 1e-4,
+    body rates 1e-3 rad/s, the autopilot's integrals 1e-2; events and first-event steps exact. The
+    float32 envelope is what C in float64 differs from jaxflight in float32 by: 1.4e-3 m, 2.7e-4 m/s,
+    2e-6, 3e-6 rad/s (measured); C and jaxflight both in float32 agree to 3e-4 m and 6e-5 m/s. The
+    test fails when the C side drops the gust (12.8 m, 2.7 m/s) or the anti-windup (0.046 m/s; an
+    airspeed integral off by 32 m).
+    """
+    import dataclasses
+
+    import jax
+    import jax.numpy as jnp
+
+    from jaxflight import montecarlo as mc
+    from jaxflight.core import stepping
+    from jaxflight.montecarlo.engine import LaneModel
+
+    base = mc.default_scenario()
+    env = base.environment
+    gust = dataclasses.replace(env.gust, start=mc.Dist("uniform", 1.0, 6.0), amplitude=mc.Dist("normal", 6.0, 2.0))
+    scn = dataclasses.replace(
+        base, simulation=mc.Simulation(duration=10.0, dt=0.01, integrator="euler", record_interval=5.0),
+        environment=dataclasses.replace(env, gust=gust),
+        events=dataclasses.replace(base.events, load_factor_min=0.8, load_factor_max=1.25))
+    model = LaneModel(scn)
+    key = jax.random.PRNGKey(3)
+    n = 64
+    inputs = c_ref.montecarlo_lane_inputs(model, key, n)
+
+    def jax_lane(lane):
+        lp, carry = model.init(key, lane)
+        c, _ = stepping.fly_steps(model.flight(lp), carry, 0, model.steps)
+        y = c.y
+        return (jnp.stack([*y.position, *y.velocity, *y.quaternion, *y.omega]), c.monitor[0], jnp.stack(c.monitor[1]),
+                jnp.stack([c.controller.altitude_integral, c.controller.airspeed_integral]))
+
+    y, events, first, integrals = (np.asarray(a).T for a in jax.jit(jax.vmap(jax_lane))(jnp.arange(n, dtype=jnp.int32)))
+    tol = np.repeat([1e-2, 5e-3, 1e-4, 1e-3], [3, 3, 4, 3])[:, None]
+
+    def agrees(out):
+        return (bool(np.all(np.abs(out["y"] - y) < tol)) and bool(np.all(np.abs(out["aux"][5:] - integrals) < 1e-2))
+                and np.array_equal(out["events"], events) and np.array_equal(out["first"], first))
+
+    lib = c_ref.build("c")
+    out = lib.montecarlo(inputs, model.steps)
+    assert np.all(np.isfinite(out["y"])) and 300.0 < np.max(np.abs(y[:2])) and np.all(y[2] > 800.0)
+    assert np.count_nonzero(events & 4) > n // 2 and np.count_nonzero(first[2] > 0) > n // 2  # load-factor events
+    assert agrees(out)
+    # the test can fail: the same lanes without the gust, or without the anti-windup, on the C side
+    for index in (9, -1):
+        ablated = dict(inputs, const=inputs["const"].copy())
+        ablated["const"][index] = 0.0 if index == 9 else 1.0
+        assert not agrees(lib.montecarlo(ablated, model.steps)), index

@@ -42,6 +42,8 @@
 #define DERIV_ANY CAT(deriv_any, SFX)
 #define PREPARE_LANES CAT(prepare_lanes, SFX)
 #define ROLLOUT_LANES CAT(jf_rollout_lanes, SFX)
+#define MCB CAT(mcb, SFX)
+#define DERIV_MC CAT(deriv_mc, SFX)
 
 typedef struct {
     int n_el;                  /* elements with area > 0 */
@@ -65,7 +67,22 @@ typedef struct {
     REAL imix[JF_MAX_EL][4], dmix[JF_MAX_EL][4];
     REAL cl0_d[JF_MAX_EL][2], cd0_d[JF_MAX_EL][2], alpha0_d[JF_MAX_EL][2]; /* down - neutral, up - neutral */
     REAL dcl_d[JF_MAX_EL][2][JF_MAX_K], dcd_d[JF_MAX_EL][2][JF_MAX_K];
+    /* Monte Carlo lanes (jf_lane.h's PREPARE_MC): which elements are dispersed, stall watch, and the
+     * lifting line's raw inputs (a lane's C_L scale changes its slope a0 and zero-lift angle) */
+    int coef_mask[JF_MAX_EL], inc_mask[JF_MAX_EL], stall_check[JF_MAX_EL];
+    REAL stall_lo[JF_MAX_EL], stall_hi[JF_MAX_EL];
+    REAL a0raw[JF_MAX_EL], xref[JF_MAX_EL], clref[JF_MAX_EL][3]; /* neutral, down - neutral, up - neutral */
 } PREP;
+
+/* Per-block inputs and outputs of a Monte Carlo lane's derivative (DERIV_MC). */
+typedef struct {
+    REAL wind[3][BLOCK];                       /* world air velocity [m/s] */
+    REAL dtemp[BLOCK];                         /* ISA temperature offset [K] */
+    REAL mass_s[BLOCK], inertia_s[BLOCK], thrust_s[BLOCK], cg[3][BLOCK];
+    REAL cl_s[JF_MAX_EL][BLOCK], cl_o[JF_MAX_EL][BLOCK], cd_s[JF_MAX_EL][BLOCK], cd_o[JF_MAX_EL][BLOCK];
+    REAL inc[JF_MAX_EL][BLOCK];                /* incidence offsets [rad] */
+    REAL nz[BLOCK], stall[BLOCK], airspeed[BLOCK]; /* out: body-z load factor, stall (0/1), |v - wind| */
+} MCB;
 
 /* Unpack the flat parameter vector (layout: jf_ref.c) and bake in the controls. */
 static void PREPARE(const double *p, const double *controls, PREP *m)
@@ -260,7 +277,8 @@ static void PREPARE_LANES(const double *p, PREP *m)
  * axes' rotation by the incidence controls and the thrust are computed per lane (PREPARE_LANES).
  * Always inlined into the two wrappers below, where `lanes` is a constant. */
 static inline __attribute__((always_inline)) void DERIV_IMPL(const PREP *m, const REAL u[5][BLOCK], REAL y[13][BLOCK],
-                                                             REAL dy[13][BLOCK], int nb, const int lanes)
+                                                             REAL dy[13][BLOCK], int nb, const int lanes, MCB *L,
+                                                             const int mc)
 {
     REAL R[9][BLOCK], vb[3][BLOCK], F[3][BLOCK], M[3][BLOCK], rho[BLOCK], expo[BLOCK], p0[BLOCK];
     REAL v[3][BLOCK], vn[BLOCK], vc[BLOCK], alpha[BLOCK], xc[BLOCK], xe[BLOCK], cl[BLOCK], cd[BLOCK];
@@ -273,6 +291,11 @@ static inline __attribute__((always_inline)) void DERIV_IMPL(const PREP *m, cons
         R[3][i] = 2 * (qx * qy + qw * qz); R[4][i] = 1 - 2 * (qx * qx + qz * qz); R[5][i] = 2 * (qy * qz - qw * qx);
         R[6][i] = 2 * (qx * qz - qw * qy); R[7][i] = 2 * (qy * qz + qw * qx); R[8][i] = 1 - 2 * (qx * qx + qy * qy);
         REAL wx = y[3][i], wy = y[4][i], wz = y[5][i]; /* calm air: v_air = v */
+        if (mc) {
+            wx -= L->wind[0][i]; wy -= L->wind[1][i]; wz -= L->wind[2][i];
+            L->airspeed[i] = SQRT(wx * wx + wy * wy + wz * wz);
+            L->stall[i] = 0;
+        }
         vb[0][i] = R[0][i] * wx + R[3][i] * wy + R[6][i] * wz;
         vb[1][i] = R[1][i] * wx + R[4][i] * wy + R[7][i] * wz;
         vb[2][i] = R[2][i] * wx + R[5][i] * wy + R[8][i] * wz;
@@ -322,7 +345,7 @@ static inline __attribute__((always_inline)) void DERIV_IMPL(const PREP *m, cons
         expo[i] = -g_over_r * gm * dh / t0;
         xc[i] = ginv;
         p0[i] = pb;
-        rho[i] = gas * (t0 + lapse * dh); /* R T, for the division below */
+        rho[i] = gas * (t0 + lapse * dh + (mc ? L->dtemp[i] : 0)); /* R T, for the division below */
     }
     FOR_LANES { /* libm (libmvec): pressure, density, thrust lapse */
         REAL pr = p0[i] * EXP(expo[i] + xc[i] * LOG(alpha[i]));
@@ -351,24 +374,32 @@ static inline __attribute__((always_inline)) void DERIV_IMPL(const PREP *m, cons
         }
     }
 
+    if (mc) FOR_LANES { F[0][i] *= L->thrust_s[i]; }
+
     for (int e = 0; e < m->n_el; e++) {
         const REAL rx = m->r[e][0], ry = m->r[e][1], rz = m->r[e][2];
         const REAL nx = m->n[e][0], ny = m->n[e][1], nz = m->n[e][2];
         const REAL cx = m->c[e][0], cy = m->c[e][1], cz = m->c[e][2];
-        const int turns = lanes && m->turns[e], blends = lanes && m->blends[e];
+        const int turns = lanes && (m->turns[e] || (mc && m->inc_mask[e])), blends = lanes && m->blends[e];
+        const int offset = mc && m->inc_mask[e], coef = mc && m->coef_mask[e];
+        const REAL *restrict cls = mc ? L->cl_s[e] : 0, *restrict clo = mc ? L->cl_o[e] : 0;
+        const REAL *restrict cds = mc ? L->cd_s[e] : 0, *restrict cdo = mc ? L->cd_o[e] : 0;
+        const REAL *restrict ioff = mc ? L->inc[e] : 0;
         if (turns) {
             const REAL m0 = m->imix[e][0], m1 = m->imix[e][1], m2 = m->imix[e][2], m3 = m->imix[e][3];
             /* libm: the normal and chord turned by the incidence controls, n0 cos t + c0 sin t. sin and cos
              * in two loops: in one, gcc fuses them into a sincos that has no vector variant. */
             FOR_LANES {
                 REAL t = m0 * sf[0][i] + m1 * sf[1][i] + m2 * sf[2][i] + m3 * sf[3][i];
+                t += offset ? ioff[i] : 0;
                 xc[i] = t;
                 xe[i] = SIN(t);
             }
             FOR_LANES {
                 REAL st = xe[i], ct = COS(xc[i]);
                 REAL p = y[10][i], q = y[11][i], r = y[12][i];
-                REAL a = vb[0][i] + (q * rz - r * ry), b = vb[1][i] + (r * rx - p * rz), c = vb[2][i] + (p * ry - q * rx);
+                REAL ax = mc ? rx - L->cg[0][i] : rx, ay = mc ? ry - L->cg[1][i] : ry, az = mc ? rz - L->cg[2][i] : rz;
+                REAL a = vb[0][i] + (q * az - r * ay), b = vb[1][i] + (r * ax - p * az), c = vb[2][i] + (p * ay - q * ax);
                 v[0][i] = a; v[1][i] = b; v[2][i] = c;
                 REAL ex = nx * ct + cx * st, ey = ny * ct + cy * st, ez = nz * ct + cz * st;
                 REAL fx = cx * ct - nx * st, fy = cy * ct - ny * st, fz = cz * ct - nz * st;
@@ -379,7 +410,8 @@ static inline __attribute__((always_inline)) void DERIV_IMPL(const PREP *m, cons
         } else {
             FOR_LANES {
                 REAL p = y[10][i], q = y[11][i], r = y[12][i];
-                REAL a = vb[0][i] + (q * rz - r * ry), b = vb[1][i] + (r * rx - p * rz), c = vb[2][i] + (p * ry - q * rx);
+                REAL ax = mc ? rx - L->cg[0][i] : rx, ay = mc ? ry - L->cg[1][i] : ry, az = mc ? rz - L->cg[2][i] : rz;
+                REAL a = vb[0][i] + (q * az - r * ay), b = vb[1][i] + (r * ax - p * az), c = vb[2][i] + (p * ay - q * ax);
                 v[0][i] = a; v[1][i] = b; v[2][i] = c;
                 vn[i] = a * nx + b * ny + c * nz;
                 vc[i] = a * cx + b * cy + c * cz;
@@ -396,8 +428,17 @@ static inline __attribute__((always_inline)) void DERIV_IMPL(const PREP *m, cons
             REAL at = ATAN2(-vn[i], vc[i]) * deg;
             alpha[i] = ((vn[i] == 0) & (vc[i] == 0)) ? 0 : at;
         }
+        if (mc && m->stall_check[e]) {
+            const REAL slo = m->stall_lo[e], shi = m->stall_hi[e];
+            FOR_LANES {
+                REAL a = v[0][i], b = v[1][i], c = v[2][i];
+                int beyond = (alpha[i] > shi) | (alpha[i] < slo);
+                L->stall[i] = (beyond & (a * a + b * b + c * c > 0)) ? 1 : L->stall[i];
+            }
+        }
         const int sym = m->symmetric[e], nk = m->nk[e];
-        const REAL lo = m->lo[e], hi = m->hi[e], omk = m->omk[e], al0 = m->alpha0[e];
+        const REAL lo = m->lo[e], hi = m->hi[e], omk = m->omk[e], al0 = m->alpha0[e], induced = m->induced[e];
+        const REAL a0raw = m->a0raw[e], xref = m->xref[e], cr0 = m->clref[e][0], cr1 = m->clref[e][1], cr2 = m->clref[e][2];
         const REAL cl0 = m->cl0[e], cd0 = m->cd0[e];
         if (blends) { /* per-lane deflection: blend the down / up rows' ramp sums in by max(+-d, 0) */
             const REAL d0 = m->dmix[e][0], d1 = m->dmix[e][1], d2 = m->dmix[e][2], d3 = m->dmix[e][3];
@@ -408,9 +449,16 @@ static inline __attribute__((always_inline)) void DERIV_IMPL(const PREP *m, cons
                 d = d < -1 ? -1 : d > 1 ? 1 : d;
                 REAL dn = d > 0 ? d : 0, dp = d < 0 ? -d : 0;
                 down[i] = dn; up[i] = dp;
-                REAL a0l = al0 + dn * a0d + dp * a0u;
+                REAL a0l = al0 + dn * a0d + dp * a0u, omkl = omk;
+                if (coef) { /* the lane's C_L scale and offset move the lifting line's slope and zero-lift angle */
+                    REAL s = cls[i], a0 = s * a0raw;
+                    a0 = a0 > 0 ? a0 : 0;
+                    omkl = 1 - 1 / (1 + a0 * deg * induced);
+                    REAL clr = s * (cr0 + dn * cr1 + dp * cr2) + clo[i];
+                    a0l = sym ? 0 : xref - (a0 > 0 ? clr / (a0 > 0 ? a0 : 1) : 0);
+                }
                 REAL x = sym ? FABS(alpha[i]) : alpha[i];
-                x = x - omk * (x - a0l);
+                x = x - omkl * (x - a0l);
                 xe[i] = x;
                 x = x < lo ? lo : x > hi ? hi : x;
                 xc[i] = x;
@@ -429,8 +477,16 @@ static inline __attribute__((always_inline)) void DERIV_IMPL(const PREP *m, cons
             }
         } else {
             FOR_LANES {
+                REAL a0l = al0, omkl = omk;
+                if (coef) {
+                    REAL s = cls[i], a0 = s * a0raw;
+                    a0 = a0 > 0 ? a0 : 0;
+                    omkl = 1 - 1 / (1 + a0 * deg * induced);
+                    REAL clr = s * cr0 + clo[i];
+                    a0l = sym ? 0 : xref - (a0 > 0 ? clr / (a0 > 0 ? a0 : 1) : 0);
+                }
                 REAL x = sym ? FABS(alpha[i]) : alpha[i];
-                x = x - omk * (x - al0);
+                x = x - omkl * (x - a0l);
                 xe[i] = x;
                 x = x < lo ? lo : x > hi ? hi : x;
                 xc[i] = x;
@@ -448,11 +504,12 @@ static inline __attribute__((always_inline)) void DERIV_IMPL(const PREP *m, cons
             }
         }
         const REAL cd90 = m->cd90[e], cd0p = m->cd0p[e], inv_blend = m->inv_blend[e], qsa = (REAL)0.5 * m->area[e];
-        const REAL induced = m->induced[e];
         const int cliff = m->seed_cliff[e];
         FOR_LANES {
             REAL al = alpha[i], x = xe[i];
-            REAL lift_c = (sym && al < 0) ? -cl[i] : cl[i], drag_c = cd[i] + induced * cl[i] * cl[i];
+            REAL clt = coef ? cls[i] * cl[i] + clo[i] : cl[i];
+            REAL cdt = coef ? cds[i] * cd[i] + cdo[i] : cd[i];
+            REAL lift_c = (sym && al < 0) ? -clt : clt, drag_c = cdt + induced * clt * clt;
             REAL un = vn[i], uc = vc[i];
             REAL hyp2 = un * un + uc * uc;
             REAL ih = 1 / SQRT(hyp2 > 0 ? hyp2 : 1);
@@ -483,20 +540,23 @@ static inline __attribute__((always_inline)) void DERIV_IMPL(const PREP *m, cons
             REAL fl = qs * lift_c * il, fd = qs * drag_c;
             REAL fx = fl * lx + fd * dx, fy = fl * ly + fd * dy_, fz = fl * lz + fd * dz;
             F[0][i] += fx; F[1][i] += fy; F[2][i] += fz;
-            M[0][i] += ry * fz - rz * fy;
-            M[1][i] += rz * fx - rx * fz;
-            M[2][i] += rx * fy - ry * fx;
+            REAL ax = mc ? rx - L->cg[0][i] : rx, ay = mc ? ry - L->cg[1][i] : ry, az = mc ? rz - L->cg[2][i] : rz;
+            M[0][i] += ay * fz - az * fy;
+            M[1][i] += az * fx - ax * fz;
+            M[2][i] += ax * fy - ay * fx;
         }
     }
 
     const REAL *I = m->inertia, *J = m->inertia_inv;
-    const REAL inv_mass = 1 / m->mass, g = m->gravity;
+    const REAL inv_mass = 1 / m->mass, g = m->gravity, g0 = (REAL)9.80665;
     FOR_LANES {
         REAL fx = F[0][i], fy = F[1][i], fz = F[2][i];
+        REAL ims = mc ? inv_mass / L->mass_s[i] : inv_mass, isc = mc ? L->inertia_s[i] : 1;
+        if (mc) L->nz[i] = fz * ims / g0;
         dy[0][i] = y[3][i]; dy[1][i] = y[4][i]; dy[2][i] = y[5][i];
-        dy[3][i] = (R[0][i] * fx + R[1][i] * fy + R[2][i] * fz) * inv_mass;
-        dy[4][i] = (R[3][i] * fx + R[4][i] * fy + R[5][i] * fz) * inv_mass;
-        dy[5][i] = (R[6][i] * fx + R[7][i] * fy + R[8][i] * fz) * inv_mass - g;
+        dy[3][i] = (R[0][i] * fx + R[1][i] * fy + R[2][i] * fz) * ims;
+        dy[4][i] = (R[3][i] * fx + R[4][i] * fy + R[5][i] * fz) * ims;
+        dy[5][i] = (R[6][i] * fx + R[7][i] * fy + R[8][i] * fz) * ims - g;
         REAL qw = y[6][i], qx = y[7][i], qy = y[8][i], qz = y[9][i];
         REAL p = y[10][i], q = y[11][i], r = y[12][i];
         dy[6][i] = (REAL)0.5 * (-qx * p - qy * q - qz * r);
@@ -504,21 +564,29 @@ static inline __attribute__((always_inline)) void DERIV_IMPL(const PREP *m, cons
         dy[8][i] = (REAL)0.5 * (qw * q + qz * p - qx * r);
         dy[9][i] = (REAL)0.5 * (qw * r + qx * q - qy * p);
         REAL hx = I[0] * p + I[1] * q + I[2] * r, hy = I[3] * p + I[4] * q + I[5] * r, hz = I[6] * p + I[7] * q + I[8] * r;
+        hx *= isc; hy *= isc; hz *= isc; /* the lane's inertia: the tensor times mass_scale * inertia_scale */
         REAL mx = M[0][i] - (q * hz - r * hy), my = M[1][i] - (r * hx - p * hz), mz = M[2][i] - (p * hy - q * hx);
-        dy[10][i] = J[0] * mx + J[1] * my + J[2] * mz;
-        dy[11][i] = J[3] * mx + J[4] * my + J[5] * mz;
-        dy[12][i] = J[6] * mx + J[7] * my + J[8] * mz;
+        REAL iinv = mc ? 1 / isc : 1;
+        dy[10][i] = (J[0] * mx + J[1] * my + J[2] * mz) * iinv;
+        dy[11][i] = (J[3] * mx + J[4] * my + J[5] * mz) * iinv;
+        dy[12][i] = (J[6] * mx + J[7] * my + J[8] * mz) * iinv;
     }
 }
 
 static void DERIV(const PREP *m, REAL y[13][BLOCK], REAL dy[13][BLOCK], int nb)
 {
-    DERIV_IMPL(m, 0, y, dy, nb, 0);
+    DERIV_IMPL(m, 0, y, dy, nb, 0, 0, 0);
 }
 
 static void DERIV_LANES(const PREP *m, const REAL u[5][BLOCK], REAL y[13][BLOCK], REAL dy[13][BLOCK], int nb)
 {
-    DERIV_IMPL(m, u, y, dy, nb, 1);
+    DERIV_IMPL(m, u, y, dy, nb, 1, 0, 0);
+}
+
+/* A Monte Carlo lane's derivative: per-lane controls, wind, dispersion, temperature; diagnostics into *L. */
+static void DERIV_MC(const PREP *m, const REAL u[5][BLOCK], REAL y[13][BLOCK], REAL dy[13][BLOCK], int nb, MCB *L)
+{
+    DERIV_IMPL(m, u, y, dy, nb, 1, L, 1);
 }
 
 /* One state derivative: shared controls (u == 0) or per-lane ones. */
@@ -603,13 +671,9 @@ void ROLLOUT_LANES(const double *params, const REAL *controls, REAL *state, long
     }
 }
 
-#undef PREP
 #undef DERIV
 #undef DERIV_IMPL
 #undef DERIV_LANES
 #undef DERIV_ANY
-#undef PREPARE_LANES
 #undef ROLLOUT_LANES
-#undef STEP_BLOCK
-#undef PREPARE
 #undef ROLLOUT

@@ -6,6 +6,8 @@
  *   jf_rollout_f64(...)
  *   jf_rollout_lanes_f32(params, controls, state, n, steps, dt, rk4)   per-lane controls: 5 rows of n REAL
  *   jf_rollout_lanes_f64(...)
+ *   jf_turbulence_f32/f64(...)   the Dryden turbulence alone (jf_turb.h)
+ *   jf_mc_rollout_f32/f64(...)   the Monte Carlo lane (jf_lane.h)
  * params (double): [E, K, mass, max_thrust, thrust_lapse, gravity, inertia (9), inertia_inv (9),
  *   isa_base (5), isa_T (5), isa_p (5), isa_lapse (5), R_air, g0/R_air, earth_radius, rho_SL,
  *   power, propeller_efficiency, static_thrust, throttle_exponent, propeller_exponent, seed_angle,
@@ -65,8 +67,10 @@ int jf_fast_math(void)
 #define SIN sinf
 #define COS cosf
 #define EXPM1 expm1f
+#define FLOOR floorf
 #include "jf_model.h"
 #include "jf_turb.h"
+#include "jf_lane.h"
 #undef REAL
 #undef SFX
 #undef ATAN2
@@ -77,6 +81,7 @@ int jf_fast_math(void)
 #undef SIN
 #undef COS
 #undef EXPM1
+#undef FLOOR
 
 #ifndef JF_F32_ONLY /* the vectorisation report (c_ref.vector_report) reads the float32 loops alone */
 #define REAL double
@@ -89,6 +94,8 @@ int jf_fast_math(void)
 #define SIN sin
 #define COS cos
 #define EXPM1 expm1
+#define FLOOR floor
 #include "jf_model.h"
 #include "jf_turb.h"
+#include "jf_lane.h"
 #endif

@@ -199,11 +199,5 @@ void JF_TURBULENCE(const double *tp, const uint32_t *words, REAL *state, const R
     }
 }
 
-#undef TURB_PREPARE
-#undef TURB_NOISE
-#undef TURB_PARAMS
-#undef TURB_STEP
-#undef TURB_OUTPUT
-#undef TURB_START
 #undef JF_TURBULENCE
-#undef TURB
+/* TURB, TURB_PREPARE, TURB_NOISE, TURB_PARAMS, TURB_STEP, TURB_OUTPUT stay defined for jf_lane.h */
