@@ -1,7 +1,7 @@
 """Build and call the plain-C reference of the flight model (``benchmarks/c_reference/``).
 
     from benchmarks import c_ref
-    lib = c_ref.build()                      # gcc -O3 -march=native -fopenmp -fno-math-errno -fno-trapping-math (cached)
+    lib = c_ref.build()                      # gcc -O3 -march=native -fopenmp -fno-math-errno ... (cached)
     model = c_ref.pack(jf.bourg())           # the flat parameter vector the C code reads
     y = c_ref.state_rows(state, np.float32)  # (13, N) rows: position, velocity, quaternion, omega
     lib.rollout(model, controls, y, steps=100, dt=0.01, integrator="euler")   # in place
@@ -401,7 +401,8 @@ def for_lanes_loops() -> list:
     return loops
 
 
-_VEC_MSG = re.compile(r"^(?:.*/)?(?P<file>[\w.]+):(?P<line>\d+):\d+: optimized: loop vectorized using (?P<bytes>\d+) byte vectors")
+_VEC_MSG = re.compile(r"^(?:.*/)?(?P<file>[\w.]+):(?P<line>\d+):\d+: "
+                      r"optimized: loop vectorized using (?P<bytes>\d+) byte vectors")
 
 
 def vector_report(march: str = "native", extra_flags=()) -> dict:

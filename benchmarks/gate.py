@@ -10,7 +10,11 @@ C for what each side flies, same model, N = 16384, float32, Euler:
   ``jf_rollout_f32``: one set of controls, which XLA and the C's ``PREPARE`` both hoist);
 * ``lanes``: the per-lane-controls step (``jit(vmap(rollout))`` with a ``Controls`` of (N,) arrays,
   sharded over the host devices, against ``jf_rollout_lanes_f32``: the flap blend, the axis turn
-  and the thrust per lane in every step).
+  and the thrust per lane in every step);
+* ``mc_lane``: the default scenario's Monte Carlo lane, 10 s (1000 steps) per call: jaxflight's
+  ``chunk_kernel`` (draws, records, guard, events, statistics, sampled lanes) against the C lane
+  (``jf_lane.h``: autopilot, wind, gust, Dryden, dispersion, events) on the same lanes, whose
+  inputs are drawn once by jaxflight outside the timing (``c_ref.montecarlo_lane_inputs``).
 
 Second check (``OVERHEAD_PARTS``): the rate of a per-lane dispersed fleet and of the Monte Carlo
 kernel on the default scenario over the bare step's (``core_overhead.py``), each against the
@@ -99,7 +103,8 @@ def check_with_retry(measure_ratio, baseline_ratio: float, threshold: float = TH
 
 
 #: jaxflight / C ratios of the first check, measured together (``measure``).
-RATIO_PARTS = ("step", "lanes")
+RATIO_PARTS = ("step", "lanes", "mc_lane")
+MC_SECONDS = 10.0  #: flight time of one Monte Carlo call (1000 steps at the default scenario's dt)
 
 
 def lane_controls(n: int) -> dict:
@@ -175,6 +180,60 @@ def c_lanes_runner(n: int, steps: int):
     return call, n * steps, dict(flags=" ".join(lib.flags), steps_per_call=steps)
 
 
+def mc_model():
+    """The default scenario's ``LaneModel`` (instrumented: events), flown ``MC_SECONDS`` per call."""
+    import dataclasses
+
+    from jaxflight import montecarlo as mc
+    from jaxflight.montecarlo.engine import LaneModel
+
+    base = mc.default_scenario()
+    sim = dataclasses.replace(base.simulation, duration=MC_SECONDS, record_interval=MC_SECONDS / 2)
+    return LaneModel(dataclasses.replace(base, simulation=sim), aircraft=None, instrument=True)
+
+
+def jax_mc_runner(n: int, model):
+    """(call(k), aircraft-steps per call, info): jaxflight's Monte Carlo chunk kernel as ``jaxflight montecarlo``
+    runs it (``chunk_kernel``: per-lane draws, records with the finiteness guard, events, streamed statistics,
+    sampled lanes), n lanes over the host devices."""
+    import jax
+    import jax.numpy as jnp
+
+    from jaxflight.montecarlo.engine import ChunkLayout, chunk_kernel, make_mesh
+
+    devices = jax.devices()
+    layout = ChunkLayout(n // len(devices), len(devices))
+    kernel = chunk_kernel(model, layout, make_mesh(devices), min(model.scenario.outputs.sample_lanes,
+                                                                  layout.per_device))
+    args = (jax.random.key_data(jax.random.PRNGKey(0)), jnp.int32(0), jnp.int32(n), jnp.full((5,), -1.0, jnp.float32))
+    t0 = time.perf_counter()
+    jax.block_until_ready(kernel(*args))
+    compile_s = time.perf_counter() - t0
+
+    def call(k):
+        for _ in range(k):
+            jax.block_until_ready(kernel(*args))
+
+    return call, n * model.steps, dict(compile_s=round(compile_s, 3), steps_per_call=model.steps)
+
+
+def c_mc_runner(n: int, model):
+    """(call(k), aircraft-steps per call, info): the C Monte Carlo lane (``jf_lane.h``) on the same lanes
+    (``c_ref.montecarlo_lane_inputs``: drawn once, outside the timing), the same steps."""
+    import jax
+
+    from . import c_ref
+
+    lib = c_ref.build("c")
+    inputs = c_ref.montecarlo_lane_inputs(model, jax.random.PRNGKey(0), n)
+
+    def call(k):
+        for _ in range(k):
+            lib.montecarlo(inputs, model.steps)
+
+    return call, n * model.steps, dict(flags=" ".join(lib.flags), steps_per_call=model.steps)
+
+
 def measure(rounds: int = 5, n: int = N, parts=RATIO_PARTS) -> dict:
     """The first check's measurement: jaxflight and C for each of ``parts`` at ``n``, all interleaved.
 
@@ -195,6 +254,12 @@ def measure(rounds: int = 5, n: int = N, parts=RATIO_PARTS) -> dict:
             _RUNNERS["lanes", n] = (jax_lanes_runner(n, steps), c_lanes_runner(n, steps))
         (jl, jlw, _), (cl, clw, _) = _RUNNERS["lanes", n]
         calls.update({"jaxflight lanes": (jl, jlw), "c lanes": (cl, clw)})
+    if "mc_lane" in parts:
+        if ("mc_lane", n) not in _RUNNERS:
+            model = mc_model()
+            _RUNNERS["mc_lane", n] = (jax_mc_runner(n, model), c_mc_runner(n, model))
+        (jm, jmw, _), (cm, cmw, _) = _RUNNERS["mc_lane", n]
+        calls.update({"jaxflight mc_lane": (jm, jmw), "c mc_lane": (cm, cmw)})
     setup_s = time.perf_counter() - t0
     r = interleaved_rates(calls, rounds=rounds)
     best = {k: max(v) for k, v in r.items()}
@@ -249,7 +314,14 @@ def measure_overhead(rounds: int = 5, n: int = N, lanes: bool = True) -> dict:
     from . import core_overhead
 
     if n not in _OVERHEAD:
-        calls = core_overhead.build(n, OVERHEAD_PARTS)[0]
+        # the Monte Carlo part is the mc_lane check's kernel (the same scenario, steps and chunk_kernel as
+        # core_overhead's): compiled once for both checks
+        calls = core_overhead.build(n, tuple(p for p in OVERHEAD_PARTS if p != "montecarlo"))[0]
+        if "montecarlo" in OVERHEAD_PARTS:
+            if ("mc_lane", n) not in _RUNNERS:
+                model = mc_model()
+                _RUNNERS["mc_lane", n] = (jax_mc_runner(n, model), c_mc_runner(n, model))
+            calls["montecarlo"] = _RUNNERS["mc_lane", n][0][:2]
         if lanes:
             steps = calls["bare"][1] // n
             calls["bare_lanes"] = jax_lanes_runner(n, steps)[:2]
@@ -274,7 +346,8 @@ def check_overhead(baseline: dict, threshold: float, rounds: int, log=print) -> 
 
         def ratio(r, part=part):
             value = measure_overhead(r)
-            lanes = f"; over the per-lane-controls bare step {value[part + '/lanes']:.3f}" if part + "/lanes" in value else ""
+            key = part + "/lanes"
+            lanes = f"; over the per-lane-controls bare step {value[key]:.3f}" if key in value else ""
             log(f"gate: {part} / bare step = {value[part]:.3f} (baseline {baseline[part]:.3f}){lanes}")
             return value[part]
 
@@ -284,7 +357,7 @@ def check_overhead(baseline: dict, threshold: float, rounds: int, log=print) -> 
 
 
 #: what the gate checks: the steps against C (shared and per-lane controls), the overhead parts, the gradient.
-CHECKS = ("step", "lanes", "overhead", "gradient")
+CHECKS = ("step", "lanes", "mc_lane", "overhead", "gradient")
 #: the gradient check's case (``gradient_throughput.build_cases``).
 GRADIENT_N, GRADIENT_STEPS, GRADIENT_CASE = 256, 1000, "grad[step]"
 _GRADIENT: dict = {}
