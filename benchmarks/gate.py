@@ -457,9 +457,10 @@ def record(path: Path, checks: list, rounds: int, threshold: float, runs: int = 
     ms = [measure(rounds, parts=parts) for _ in range(runs)]
     for m in ms:
         _print_measurement(m)
-    entry = min(ms, key=lambda m: m["ratio"])
+    runs_of = {p: [round(m["ratios"][p], 4) for m in ms] for p in parts}
+    entry = dict(min(ms, key=lambda m: m["ratio"]))
     entry["ratios"] = {p: min(m["ratios"][p] for m in ms) for p in parts}
-    entry["ratios_runs"] = {p: [round(m["ratios"][p], 4) for m in ms] for p in parts}
+    entry["ratios_runs"] = runs_of
     entry["ratio"] = entry["ratios"]["step"]
     if "overhead" in checks:
         ov = [measure_overhead(rounds) for _ in range(runs)]
