@@ -8,6 +8,9 @@ float32, explicit Euler, same XLA flags and devices:
 
 * ``bare``: ``jit(vmap(rollout))`` of one shared ``jf.bourg()``, constant controls, calm air,
   the batch sharded over the host devices;
+* ``bare_lane``: the same with per-lane ``Controls`` (each lane its own throttle, elevator,
+  aileron, rudder and flap, held constant): what every feature flies, since no Monte Carlo lane,
+  environment or autopilot shares its controls (XLA cannot fold them into the tables);
 * ``dispersed``: the same with a per-lane ``Dispersion`` (the default scenario's: mass,
   inertia, CG, thrust, wing C_L / C_D scales, panel incidences) applied inside the step;
 * ``batched_aircraft``: the same fleet as per-lane copies of the whole ``Aircraft`` (every
@@ -17,7 +20,8 @@ float32, explicit Euler, same XLA flags and devices:
   same lanes and steps;
 * ``env``: ``jaxflight_level_flight`` (2048 lanes, vmapped ``step``: 5 simulator steps each).
 
-Writes benchmarks/results/core_overhead.json with aircraft-steps/s and the ratios to ``bare``.
+Writes benchmarks/results/core_overhead.json with aircraft-steps/s and the ratios to ``bare`` and
+to ``bare_lane``.
 """
 
 from __future__ import annotations
@@ -32,7 +36,7 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
 
-PARTS = ("dispersed", "batched_aircraft", "montecarlo", "env")
+PARTS = ("bare_lane", "dispersed", "batched_aircraft", "montecarlo", "env")
 
 
 def build(n: int, parts: tuple = PARTS, steps: int = 1000):
@@ -62,7 +66,7 @@ def build(n: int, parts: tuple = PARTS, steps: int = 1000):
     model = LaneModel(scn)
     ac = model.aircraft
     keys = jnp.arange(n, dtype=jnp.int32)
-    draws = jax.jit(jax.vmap(lambda lane: model.dispersion(model.params(model.init(jax.random.PRNGKey(0), lane)[0]))))
+    draws = jax.jit(jax.vmap(lambda lane: model.init(jax.random.PRNGKey(0), lane)[0].dispersion))
     dispersion = jax.tree_util.tree_map(lambda x: jnp.broadcast_to(jnp.asarray(x, jnp.float32), (n,)), draws(keys))
     states = suite.initial_states(n)
     u = jf.Controls(throttle=0.3, elevator=0.05)
@@ -81,6 +85,15 @@ def build(n: int, parts: tuple = PARTS, steps: int = 1000):
 
     bare_fn, compile_s["bare"] = fleet(jax.vmap(lambda s: jf.rollout(ac, s, u, 0.01, steps)[0]), states)
     calls["bare"] = (lambda k: [jax.block_until_ready(bare_fn(states)) for _ in range(k)], n * steps)
+    if "bare_lane" in parts:
+        lane = jnp.arange(n, dtype=jnp.float32)
+        # distinct, in-range controls per lane near the cruise trim (none is a constant XLA could fold)
+        per_lane = put(jf.Controls(throttle=0.3 + 0.05 * jnp.sin(lane), elevator=0.05 + 0.01 * jnp.cos(lane),
+                                   aileron=0.01 * jnp.sin(0.7 * lane), rudder=0.01 * jnp.cos(0.3 * lane),
+                                   flap=0.01 * jnp.sin(0.1 * lane) ** 2))
+        lane_fn, compile_s["bare_lane"] = fleet(jax.vmap(lambda s, c: jf.rollout(ac, s, c, 0.01, steps)[0]),
+                                                states, per_lane)
+        calls["bare_lane"] = (lambda k: [jax.block_until_ready(lane_fn(states, per_lane)) for _ in range(k)], n * steps)
     if "dispersed" in parts:
         disp_fn, compile_s["dispersed"] = fleet(jax.vmap(lambda s, d: jf.rollout(ac, s, u, 0.01, steps, dispersion=d)[0]),
                                                 states, dispersion)
@@ -133,6 +146,8 @@ def main(argv=None) -> int:
     ap.add_argument("--n", type=int, default=None)
     ap.add_argument("--steps", type=int, default=1000, help="steps per call, every part (default 1000)")
     ap.add_argument("--rounds", type=int, default=5)
+    ap.add_argument("--parts", default=",".join(PARTS),
+                    help=f"comma-separated parts besides bare and bare_lane (default all: {','.join(PARTS)})")
     ap.add_argument("--out", default=str(ROOT / "benchmarks" / "results" / "core_overhead.json"))
     args = ap.parse_args(argv)
     from jaxflight.cli import configure_cpu
@@ -141,16 +156,21 @@ def main(argv=None) -> int:
     from benchmarks import gate, timing
 
     n = args.n or (4096 if args.quick else 16384)
-    calls, compile_s, _ = build(n, steps=args.steps)
+    parts = tuple(dict.fromkeys(("bare_lane", *(p for p in args.parts.split(",") if p))))
+    unknown = sorted(set(parts) - set(PARTS))
+    if unknown:
+        ap.error(f"--parts: unknown {unknown}; choose from {', '.join(PARTS)}")
+    calls, compile_s, _ = build(n, parts, steps=args.steps)
     rates = gate.interleaved_rates(calls, rounds=args.rounds)
     best = {k: max(v) for k, v in rates.items()}
     ratios = {k: best[k] / best["bare"] for k in best}
-    for k in best:
-        print(f"{k:18s} {best[k] / 1e6:8.2f} M aircraft-steps/s   {ratios[k]:.3f} x bare   compile {compile_s[k]} s")
-    out = {"benchmark": "core_overhead", "command": "python benchmarks/core_overhead.py" + (" --quick" if args.quick
-                                                                                              else ""),
-           "N": n, "steps": args.steps, "dtype": "float32", "integrator": "euler", "rounds": args.rounds, "best_steps_per_s": best,
-           "ratio_to_bare": ratios, "rates": rates, "compile_s": compile_s, "machine": timing.machine_info(),
+    lane_ratios = {k: best[k] / best["bare_lane"] for k in best}  # "bare_lane" is always in PARTS here
+    for k, rate in best.items():
+        print(f"{k:18s} {rate / 1e6:8.2f} M aircraft-steps/s   {ratios[k]:.3f} x bare   {lane_ratios[k]:.3f} x bare_lane"
+              f"   compile {compile_s[k]} s")
+    out = {"benchmark": "core_overhead", "command": "python benchmarks/core_overhead.py " + " ".join(sys.argv[1:] if argv is None else argv),
+           "N": n, "steps": args.steps, "parts": parts, "dtype": "float32", "integrator": "euler", "rounds": args.rounds, "best_steps_per_s": best,
+           "ratio_to_bare": ratios, "ratio_to_bare_lane": lane_ratios, "rates": rates, "compile_s": compile_s, "machine": timing.machine_info(),
            "load_average": timing.load_average()}
     Path(args.out).write_text(json.dumps(out, indent=1) + "\n")
     print(f"written: {args.out}")

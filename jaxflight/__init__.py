@@ -34,6 +34,7 @@ from jaxflight.analysis.trimming import (
 from jaxflight.control import autopilot
 from jaxflight.core.aero import body_loads, propeller_thrust, thrust_force
 from jaxflight.core.aircraft import CONTROL_AXES, Aircraft, mass_properties
+from jaxflight.core.api import Loads, loads, rollout, step
 from jaxflight.core.compilation import use_classic_cpu_emitters
 from jaxflight.core.dispersion import Dispersion, apply_dispersion
 from jaxflight.core.state import (
@@ -48,7 +49,7 @@ from jaxflight.core.state import (
     initial_state,
     quaternion_from_euler,
 )
-from jaxflight.core.stepping import Flight, Loads, advance, fly, loads, rollout, step
+from jaxflight.core.stepping import Flight, advance, fly
 from jaxflight.core.tables import CoefficientTable, piecewise_linear
 from jaxflight.environment import wind
 from jaxflight.environment.atmosphere import ISA, ConstantAtmosphere, ConstantDensity

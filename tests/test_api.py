@@ -10,7 +10,7 @@ from jax.test_util import check_grads
 
 import jaxflight as jf
 from jaxflight.core import vecmath
-from jaxflight.core import stepping as sim
+from jaxflight.core import api as sim
 
 
 def random_states(key, n):

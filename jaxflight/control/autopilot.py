@@ -222,7 +222,7 @@ def autopilot_from_flat(gains, ap, targets, y, wind, dt):
 
 @pytree_dataclass
 class Autopilot:
-    """The PID autopilot as a controller of the core's protocol (``jaxflight.core.stepping``).
+    """The PID autopilot as a ``Controller`` (``jaxflight.core.protocols``).
 
     Attributes:
       gains: ``AutopilotGains`` (trim feed-forward included: ``trimmed_gains``).
@@ -237,7 +237,10 @@ class Autopilot:
         return AutopilotState(zero, zero)
 
     def step(self, cstate, k, t, y, wind, dt):
-        return autopilot_from_flat(self.gains, cstate, self.targets, y, wind, dt)
+        controls, cstate = autopilot_from_flat(self.gains, cstate, self.targets, y, wind, dt)
+        # The autopilot never moves the flap: a constant 0 lets XLA fold the flap's table blend
+        # and axis rotation into the step instead of doing them per lane (the same values).
+        return controls.replace(flap=0.0), cstate
 
 
 def trimmed_gains(aircraft, airspeed: float, altitude: float, **overrides) -> AutopilotGains:
@@ -271,13 +274,13 @@ def autopilot_rollout(aircraft, state, gains: AutopilotGains, targets: Autopilot
       the ``Controls`` applied at the last step of each record.
     Non-finite lanes are frozen and flagged ``STATUS_NONFINITE`` once per record, as in ``rollout``.
     """
-    from jaxflight.core import stepping
+    from jaxflight.core import api, stepping
     from jaxflight.core.dynamics import unflatten_state
     from jaxflight.environment.atmosphere import ISA
 
     steps, record_every = int(steps), int(record_every)
     flight = stepping.Flight(aircraft=aircraft, controller=Autopilot(gains, targets),
-                             environment=stepping.environment_for(wind, steps),
+                             environment=api.environment_for(wind, steps),
                              atmosphere=ISA() if atmosphere is None else atmosphere, dt=dt, integrator=integrator)
     last_controls = lambda c, out: out.controls
     carry, trajectory, controls = stepping.fly(flight, stepping.start(flight, state), steps,

@@ -286,10 +286,13 @@ def _lag_pair_covariance(h):
     return jnp.where(small, i0, c0), jnp.where(small, i1, c1), jnp.where(small, i2, c2)
 
 
-def _lag_pair_step(x1, x2, h, n1, n2):
-    """Exact step of the normalised cascade x1 = xi / (1 + Ts), x2 = x1 / (1 + Ts) over h = dt / T."""
+def _lag_pair_step(x1, x2, h, n1, n2, covariance=None):
+    """Exact step of the normalised cascade x1 = xi / (1 + Ts), x2 = x1 / (1 + Ts) over h = dt / T.
+
+    ``covariance``: ``_lag_pair_covariance(h)`` when the caller has it already (stored once).
+    """
     decay = jnp.exp(-h)
-    i0, i1, i2 = _lag_pair_covariance(h)
+    i0, i1, i2 = _lag_pair_covariance(h) if covariance is None else covariance
     l11 = jnp.sqrt(i0)
     l21 = i1 / l11
     l22 = jnp.sqrt(jnp.maximum(i2 - l21 * l21, 0.0))
@@ -314,10 +317,16 @@ def dryden_step(state: DrydenState, noise, dt, airspeed, params: DrydenParameter
     v = jnp.maximum(airspeed, MIN_AIRSPEED)
     n = [noise[..., i] for i in range(NOISE_DIM)]
     h_u = dt * v / params.length_u
+    h_v = dt * v / params.length_v
+    h_w = dt * v / params.length_w
+    # The covariance series of both lag pairs, stored once (``vecmath.materialize``): each
+    # coefficient's sqrt / divide is a kernel of its own in XLA:CPU, and would otherwise
+    # recompute the 14-term series it reads (the same arithmetic, so the same values).
+    cov = m.materialize(*_lag_pair_covariance(h_v), *_lag_pair_covariance(h_w))
     a_u = jnp.exp(-h_u)
     u = a_u * state.u + jnp.sqrt(-jnp.expm1(-2.0 * h_u)) * n[0]
-    v1, v2 = _lag_pair_step(state.v1, state.v2, dt * v / params.length_v, n[1], n[2])
-    w1, w2 = _lag_pair_step(state.w1, state.w2, dt * v / params.length_w, n[3], n[4])
+    v1, v2 = _lag_pair_step(state.v1, state.v2, h_v, n[1], n[2], cov[:3])
+    w1, w2 = _lag_pair_step(state.w1, state.w2, h_w, n[3], n[4], cov[3:])
     new = DrydenState(u, v1, v2, w1, w2)
     return new, dryden_output(new, params)
 
