@@ -89,14 +89,25 @@ def test_a_fleet_is_one_aircraft_plus_per_lane_dispersions():
     assert len(set(np.round(np.asarray(fleet), 3).tolist())) == n
 
 
-def test_the_monte_carlo_lane_flies_the_dispersion_it_drew():
-    """A Monte Carlo lane's Dispersion, baked, is the aircraft ``lane_aircraft`` reports."""
+def test_the_monte_carlo_lane_flies_the_dispersion_it_drew(x64):
+    """A drawn Monte Carlo lane (autopilot, wind, gust, turbulence, dispersion) flies as the baked aircraft does.
+
+    The lane's ``Flight`` applies its ``Dispersion`` inside the step; the same flight with the
+    aircraft of ``apply_dispersion`` (tables scaled, mass properties replaced) and no dispersion
+    is an independent computation of the same physics: 2 s of flight agree to float64 rounding.
+    """
     from jaxflight import montecarlo as mc
     from jaxflight.montecarlo.engine import LaneModel
 
     model = LaneModel(mc.default_scenario())
-    p, _ = model.init(jax.random.PRNGKey(0), jnp.int32(5))
+    p, carry = model.init(jax.random.PRNGKey(0), jnp.int32(5))
     d = p.dispersion
     assert d.mass_scale is not None and d.incidence_offset is not None and d.cl_scale is not None
-    baked = model.lane_aircraft(p)
-    assert abs(float(baked.mass) / float(model.aircraft.mass) - float(d.mass_scale)) < 1e-6
+    flight = model.flight(p)
+    baked = flight.replace(aircraft=apply_dispersion(model.aircraft, d), dispersion=None)
+    fly = jax.jit(lambda f: stepping.fly_steps(f, carry, 0, 200)[0].y)
+    a, b = fly(flight), fly(baked)
+    moved = float(jnp.hypot(a.position[0] - carry.y.position[0], a.position[1] - carry.y.position[1]))
+    assert moved > 50.0  # it flew (about 110 m in 2 s)
+    for x, y in zip(jax.tree_util.tree_leaves(a), jax.tree_util.tree_leaves(b)):
+        np.testing.assert_allclose(np.asarray(x), np.asarray(y), **TOL64)
