@@ -41,6 +41,7 @@ from jaxflight.control import autopilot
 from jaxflight.core import status
 from jaxflight.core.aero import body_loads, propeller_thrust, thrust_force
 from jaxflight.core.aircraft import CONTROL_AXES, Aircraft, mass_properties
+from jaxflight.core.api import Loads, loads, rollout, step
 from jaxflight.core.atmosphere import ISA, ConstantAtmosphere
 from jaxflight.core.compilation import use_classic_cpu_emitters
 from jaxflight.core.dispersion import Dispersion, apply_dispersion
@@ -56,7 +57,7 @@ from jaxflight.core.state import (
     initial_state,
     quaternion_from_euler,
 )
-from jaxflight.core.stepping import Flight, Loads, advance, fly, loads, rollout, step
+from jaxflight.core.stepping import Flight, advance, fly
 from jaxflight.core.tables import CoefficientTable, piecewise_linear
 from jaxflight.environment import wind
 from jaxflight.identification.fitting import FitResult, fit

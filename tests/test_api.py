@@ -10,7 +10,7 @@ from jax.test_util import check_grads
 from tolerances import F64_IDENTITY, F64_REORDERED, F64_SHORT_CHAIN
 
 import jaxflight as jf
-from jaxflight.core import stepping as sim
+from jaxflight.core import api as sim
 from jaxflight.core import vecmath
 
 
