@@ -161,3 +161,42 @@ def test_loads_finite_in_odd_flight(bourg64, velocity):
         grad = jax.grad(lambda s: jnp.sum(jf.loads(bourg64, s, jf.Controls(throttle=0.5)).force ** 2))(state)
         for leaf in jax.tree_util.tree_leaves(grad):
             assert np.all(np.isfinite(np.asarray(leaf)))
+
+
+def test_control_pattern_lists_the_nonzero_mix_entries(bourg64):
+    """The static pattern the loads read: each element's controls with a nonzero mix entry, from the mixes."""
+    imix, dmix = np.asarray(bourg64.incidence_mix), np.asarray(bourg64.deflection_mix)
+    expected = tuple((tuple(j for j in range(4) if imix[e, j] != 0), tuple(j for j in range(4) if dmix[e, j] != 0))
+                     for e in range(imix.shape[0]))
+    assert bourg64.control_pattern == expected
+    assert any(p[0] for p in expected) and any(not p[0] and not p[1] for p in expected)
+    # a concrete change of the mixes is seen; a traced one keeps the pattern it was made from
+    moved = bourg64.replace(incidence_mix=jnp.zeros_like(bourg64.incidence_mix))
+    assert all(not p[0] for p in moved.control_pattern)
+    traced = jax.eval_shape(lambda g: bourg64.replace(incidence_mix=bourg64.incidence_mix * g), 2.0)
+    assert traced.control_pattern == expected
+
+
+def test_per_lane_loads_read_only_the_moving_controls_and_match_the_full_mix(bourg64):
+    """Per-lane controls (inside and beyond their ranges): the loads the pattern builds equal those of the
+    full (E, 4) mixes, every zero entry multiplied in (the formulation before the pattern)."""
+    from jaxflight.core import aero
+
+    rng = np.random.default_rng(11)
+    n = 64
+    u = jf.Controls(**{k: jnp.asarray(rng.uniform(-1.3, 1.3, n)) for k in ("throttle", "aileron", "elevator",
+                                                                          "rudder", "flap")})
+    v_air = tuple(jnp.asarray(x) for x in (rng.uniform(20, 70, n), rng.uniform(-8, 8, n), rng.uniform(-10, 10, n)))
+    omega = tuple(jnp.asarray(rng.uniform(-0.5, 0.5, n)) for _ in range(3))
+    params = aero.element_params(bourg64)
+    assert params.control_terms == bourg64.control_pattern
+
+    def loads(p, v, w, c):
+        c = aero.clipped_controls(c)
+        out = aero.summed_element_loads(p, v, w, (c.aileron, c.elevator, c.rudder, c.flap), 1.1, (0.0, 0.0, 0.0))
+        return (*out[0], *out[1], *out[2])
+
+    fast = jax.jit(jax.vmap(lambda v, w, c: loads(params, v, w, c)))(v_air, omega, u)
+    full = jax.jit(jax.vmap(lambda v, w, c: loads(params.replace(control_terms=None), v, w, c)))(v_air, omega, u)
+    for a, b in zip(fast, full):
+        np.testing.assert_allclose(np.asarray(a), np.asarray(b), rtol=1e-12, atol=1e-9)

@@ -149,6 +149,13 @@ class ElementParams:
         loop unrolled into a few fused kernels: the fastest step) or
         "vectorised" (the (E,)-array formulation: a smaller program, faster to
         compile; trim's solver uses it). The derivative is the same either way.
+      control_terms (static): ``Aircraft.control_pattern``, the controls with
+        nonzero mix entries (per element; one element's view: its pair), or
+        None (every entry). The unrolled kernel builds each element's turn
+        and deflection from those controls only: an element that no control
+        turns skips its axis rotation (a cos and a sin per lane), one without
+        a flap its table blend. The same numbers as the full mix (the
+        skipped terms are exact zeros).
     """
 
     r: jax.Array
@@ -168,6 +175,7 @@ class ElementParams:
     cg_offset: Any = None
     seed_angle: bool = static_field(default=False)
     kernel: str = static_field(default="unrolled")
+    control_terms: Any = static_field(default=None)
 
 
 #: ``ElementParams`` fields holding a lane's per-element dispersion.
@@ -189,7 +197,8 @@ def element_params(aircraft: Aircraft, dispersion: Dispersion | None = None, ker
     return ElementParams(r=aircraft.r, normal0=normal0, chord0=chord0, incidence_mix=aircraft.incidence_mix,
                          deflection_mix=aircraft.deflection_mix, area=aircraft.area, table=aircraft.tables,
                          stall_alpha=aircraft.stall_alpha, stall_check=aircraft.stall_check,
-                         seed_angle=aircraft.angle_of_attack == "seed", kernel=kernel, **disp)
+                         seed_angle=aircraft.angle_of_attack == "seed", kernel=kernel,
+                         control_terms=aircraft.control_pattern, **disp)
 
 
 def element_view(params: ElementParams, e: int) -> ElementParams:
@@ -199,7 +208,9 @@ def element_view(params: ElementParams, e: int) -> ElementParams:
     float: not dispersed, costs nothing); of an array, ``[..., e]`` (its last axis).
     """
     nominal = {f: jax.tree_util.tree_map(lambda x: x[e], getattr(params, f)) for f in _NOMINAL_FIELDS}
-    return params.replace(**nominal, **{f: element_entry(getattr(params, f), f, e) for f in _DISPERSION_FIELDS})
+    terms = None if params.control_terms is None else params.control_terms[e]
+    return params.replace(**nominal, **{f: element_entry(getattr(params, f), f, e) for f in _DISPERSION_FIELDS},
+                          control_terms=terms)
 
 
 def vectorisable(params: ElementParams) -> ElementParams:
@@ -210,7 +221,7 @@ def vectorisable(params: ElementParams) -> ElementParams:
         neutral = 1.0 if name.endswith("_scale") else 0.0
         return jnp.stack(jnp.broadcast_arrays(*(neutral if x is None else x for x in value)), axis=-1)
 
-    return params.replace(**{f: stack(f, getattr(params, f)) for f in _DISPERSION_FIELDS})
+    return params.replace(**{f: stack(f, getattr(params, f)) for f in _DISPERSION_FIELDS}, control_terms=None)
 
 
 def _element_axes_in(params: ElementParams) -> ElementParams:
@@ -235,16 +246,32 @@ def element_kinematics(el: ElementParams, v_air: m.Vec, omega: m.Vec, surfaces: 
       v: 3-tuple, the element's air velocity v_air + omega x r, body frame [m/s]
         (r from the lane's CG);
       turn: () rotation of its normal towards its chord by the controls and
-        the lane's rigging offset [rad];
+        the lane's rigging offset [rad]; None when nothing turns it (known
+        at trace time: ``control_terms``);
       deflection: () flap deflection (unclipped mix of the controls).
     """
     r = element_arms(el)
     v = m.add(v_air, m.cross(omega, r))
-    turn = sum(el.incidence_mix[j] * surfaces[j] for j in range(len(surfaces)))
+    if el.control_terms is None:
+        turn = sum(el.incidence_mix[j] * surfaces[j] for j in range(len(surfaces)))
+        deflection = sum(el.deflection_mix[j] * surfaces[j] for j in range(len(surfaces)))
+    else:  # only the controls that move this element (None: no turn; 0.0: no flap)
+        turn_controls, deflection_controls = el.control_terms
+        turn = _mixed(el.incidence_mix, turn_controls, surfaces, None)
+        deflection = _mixed(el.deflection_mix, deflection_controls, surfaces, 0.0)
     if el.incidence_offset is not None:
-        turn = turn + el.incidence_offset
-    deflection = sum(el.deflection_mix[j] * surfaces[j] for j in range(len(surfaces)))
+        turn = el.incidence_offset if turn is None else turn + el.incidence_offset
     return v, turn, deflection
+
+
+def _mixed(mix, controls, surfaces, empty):
+    """sum_j mix[j] surfaces[j] over the indices ``controls``, in order; ``empty`` when there are none."""
+    if not controls:
+        return empty
+    total = mix[controls[0]] * surfaces[controls[0]]
+    for j in controls[1:]:
+        total = total + mix[j] * surfaces[j]
+    return total
 
 
 def element_aero(el: ElementParams, v: m.Vec, turn, deflection, density):
@@ -253,16 +280,19 @@ def element_aero(el: ElementParams, v: m.Vec, turn, deflection, density):
     Args:
       el: one element's ``ElementParams``.
       v: 3-tuple, the element's air velocity, body frame [m/s].
-      turn: () control rotation of the normal [rad]; deflection: () flap deflection.
+      turn: () control rotation of the normal [rad], or None (no rotation); deflection: () flap deflection.
       density: () [kg/m^3].
     Returns:
       force: 3-tuple, body frame [N]; alpha: () angle of attack [deg];
       stall: () bool, stall-watched and beyond its critical angles.
     """
-    cos_t, sin_t = jnp.cos(turn), jnp.sin(turn)
     n0, c0 = m.unstack(el.normal0), m.unstack(el.chord0)
-    n = m.add(m.scale(cos_t, n0), m.scale(sin_t, c0))
-    c = m.add(m.scale(cos_t, c0), m.scale(-sin_t, n0))
+    n, c = n0, c0
+    if turn is not None:  # None: no rotation (cos 0 = 1, sin 0 = 0 exactly)
+        # one kernel for both (else XLA recomputes them in each kernel that reads n or c)
+        cos_t, sin_t = m.materialize(jnp.cos(turn), jnp.sin(turn))
+        n = m.add(m.scale(cos_t, n0), m.scale(sin_t, c0))
+        c = m.add(m.scale(cos_t, c0), m.scale(-sin_t, n0))
 
     un, uc, v2 = m.dot(v, n), m.dot(v, c), m.dot(v, v)
     flow_n, flow_c = un, uc  # the flow's components whose angle is the angle of attack

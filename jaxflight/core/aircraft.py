@@ -17,7 +17,9 @@ can be dispersed per lane (``jax.vmap``) or fitted (``jax.grad``).
 
 from __future__ import annotations
 
+import jax
 import jax.numpy as jnp
+import numpy as np
 
 from jaxflight.core.pytree import pytree_dataclass, static_field
 from jaxflight.core.tables import TableArrays
@@ -70,6 +72,15 @@ class Aircraft:
       inertia_inv: (3, 3) its inverse [1/(kg m^2)]
 
     Static:
+      control_pattern: per element, (the controls with a nonzero
+        ``incidence_mix`` entry, those with a nonzero ``deflection_mix``
+        entry): tuples of indices into ``CONTROL_AXES``. Found from the mixes
+        whenever they are concrete (``control_pattern``); an aircraft whose
+        mixes are traced keeps the pattern of the one it was made from, so a
+        traced mix may change its nonzero entries (a fitted gain) but must
+        not gain new ones. None: every entry counts. The loads read only
+        these entries (an element that no control turns skips its axis
+        rotation, one without a flap its table blend).
       name: the aircraft's name
       element_names: (E,) names of the elements
       angle_of_attack: "flow_plane" (default): the flow angle in each
@@ -104,6 +115,14 @@ class Aircraft:
     name: str = static_field(default="aircraft")
     element_names: tuple = static_field(default=())
     angle_of_attack: str = static_field(default="flow_plane")
+    control_pattern: tuple | None = static_field(default=None)
+
+    def __post_init__(self):
+        # Recomputed whenever both mixes are concrete (E, 4) arrays; kept as given otherwise
+        # (traced or batched leaves, pytree unflattening with placeholders).
+        pattern = control_pattern(self.incidence_mix, self.deflection_mix)
+        if pattern is not None:
+            object.__setattr__(self, "control_pattern", pattern)
 
     @property
     def num_elements(self) -> int:
@@ -134,6 +153,23 @@ class Aircraft:
           together when a control changes the incidence.
         """
         return element_axes(self.incidence, self.dihedral)
+
+
+def control_pattern(incidence_mix, deflection_mix):
+    """The nonzero entries of both mixes per element, or None unless both are concrete (E, 4) arrays.
+
+    Returns:
+      None or a tuple of E pairs (incidence controls, deflection controls),
+      each a tuple of indices j into ``CONTROL_AXES`` with a nonzero mix entry.
+    """
+    mixes = []
+    for mix in (incidence_mix, deflection_mix):
+        if not isinstance(mix, (np.ndarray, jax.Array)) or isinstance(mix, jax.core.Tracer):
+            return None
+        mixes.append(np.asarray(mix))
+    if mixes[0].ndim != 2 or mixes[0].shape != mixes[1].shape:
+        return None
+    return tuple(tuple(tuple(int(j) for j in np.flatnonzero(mix[e])) for mix in mixes) for e in range(len(mixes[0])))
 
 
 def element_axes(incidence, dihedral):

@@ -244,14 +244,36 @@ def _ramp_sum(xc, knots, values):
 
 
 def _blend(v, down, up):
-    """(3, K) neutral / flap-down / flap-up rows -> (K,) values at this deflection."""
+    """(3, ...) neutral / flap-down / flap-up rows -> (...) values at this deflection."""
     return v[0] + down * (v[1] - v[0]) + up * (v[2] - v[0])
+
+
+def _blended_ramp_sum(xc, knots, rows, down, up):
+    """``_ramp_sum`` of the table ``_blend(rows, down, up)``, blended per breakpoint, not per table.
+
+    The value and the slope changes are linear in the rows, so the blend is
+    taken of the rows' own slope changes (E tables' worth of constants), one
+    breakpoint at a time: with per-lane (down, up) nothing of shape (N, K) is
+    built (the blended (N, K) tables, and their slopes, each took an XLA
+    kernel of their own and a pass over memory per element).
+    """
+    ds = _slope_changes(knots, rows)  # (3, K-1)
+    out = _blend(rows[:, 0], down, up)
+    for k in range(knots.shape[-1] - 1):
+        out = out + _blend(ds[:, k], down, up) * jnp.maximum(xc - knots[k], 0.0)
+    return out
+
+
+def _blended_slope(xc, knots, rows, down, up):
+    """d/dxc of ``_blended_ramp_sum`` (the slope of the blended table at xc, 0 beyond its ends)."""
+    ds = _slope_changes(knots, rows)
+    return sum(_blend(ds[:, k], down, up) * (xc > knots[k]) for k in range(knots.shape[-1] - 1))
 
 
 @jax.custom_jvp
 def _blended_lookup(xc, down, up, knots, rows):
     """The table ``rows`` (3, K), blended to the deflection (down, up), at the clipped angle xc [deg]."""
-    return _ramp_sum(xc, knots, _blend(rows, down, up))
+    return _blended_ramp_sum(xc, knots, rows, down, up)
 
 
 def _blended_lookup_jvp(primals, tangents):
@@ -269,13 +291,10 @@ def _blended_lookup_jvp(primals, tangents):
     if not isinstance(dknots, SymbolicZero):
         filled = tuple(jnp.zeros_like(p) if isinstance(t, SymbolicZero) else t for p, t in zip(primals, tangents))
         return jax.jvp(_blended_lookup.fun, primals, filled)
-    values = _blend(rows, down, up)
-    out = _ramp_sum(xc, knots, values)
+    out = _blended_ramp_sum(xc, knots, rows, down, up)
     tangent = jnp.zeros_like(out)
     if not isinstance(dxc, SymbolicZero):
-        ds = _slope_changes(knots, values)
-        slope = sum(ds[k] * (xc > knots[k]) for k in range(knots.shape[-1] - 1))
-        tangent = tangent + slope * dxc
+        tangent = tangent + _blended_slope(xc, knots, rows, down, up) * dxc
     if not (isinstance(ddown, SymbolicZero) and isinstance(dup, SymbolicZero)):
         neutral = _ramp_sum(xc, knots, rows[0])
         if not isinstance(ddown, SymbolicZero):
@@ -283,7 +302,7 @@ def _blended_lookup_jvp(primals, tangents):
         if not isinstance(dup, SymbolicZero):
             tangent = tangent + dup * (_ramp_sum(xc, knots, rows[2]) - neutral)
     if not isinstance(drows, SymbolicZero):
-        tangent = tangent + _ramp_sum(xc, knots, _blend(drows, down, up))
+        tangent = tangent + _blended_ramp_sum(xc, knots, drows, down, up)
     return out, tangent
 
 
