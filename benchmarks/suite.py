@@ -44,7 +44,7 @@ FULL_N = (1, 16, 256, 4096, 16384, 65536, 262144, 1_000_000)
 QUICK_N = (1, 256, 16384, 1_000_000)
 KINDS = [("float32", "euler"), ("float32", "rk4"), ("float64", "euler"), ("float64", "rk4")]
 IMPLS = ("jaxflight", "c", "c-fastmath", "numpy", "jsbsim")
-SECTIONS = ("step", "memory", "gradient", "trim", "montecarlo", "roofline")
+SECTIONS = ("step", "memory", "gradient", "trim", "montecarlo", "roofline", "first_call")
 
 
 # --------------------------------------------------------------------------------------------
@@ -269,6 +269,12 @@ def trim_section(quick: bool) -> dict:
     return _script("trim_throughput", ["--quick"] if quick else ["--repeats", "3"], timeout=900)
 
 
+def first_call_section(quick: bool) -> dict:
+    """The first call of ``jit(vmap(rollout))`` (RK4, and Euler unless quick), N = 16384, 60 steps: trace,
+    lower, compile and first run, each integrator in a fresh process (benchmarks/first_call.py)."""
+    return _script("first_call", ["--integrators", "rk4" if quick else "rk4,euler"], timeout=900)
+
+
 def montecarlo_section(quick: bool) -> dict:
     args = ["--max-n", "1e4" if quick else "1e5", "--overhead-n", "1e4", "--repeats", "1"]
     return _script("montecarlo_scaling", args, timeout=900)
@@ -450,6 +456,16 @@ def run_suite(quick: bool, sections=SECTIONS, impls=IMPLS, out: Path | None = No
         print("Monte Carlo (benchmarks/montecarlo_scaling.py, own process)", flush=True)
         res["montecarlo"] = montecarlo_section(quick)
         print(f"  {report.montecarlo_text(res['montecarlo'])}", flush=True)
+
+    if "first_call" in sections:
+        print("first call of jit(vmap(rollout)), N = 16384, 60 steps (benchmarks/first_call.py, own processes)",
+              flush=True)
+        res["first_call"] = fc = first_call_section(quick)
+        for r in fc.get("results", []):
+            print(f"  {r['integrator']}: {r['first_call_s']:.2f} s (trace {r['trace_s']:.2f}, lower {r['lower_s']:.2f},"
+                  f" compile {r['compile_s']:.2f}, first run {r['first_run_s']:.2f})", flush=True)
+        if "error" in fc:
+            print(f"  {fc['error']}", flush=True)
 
     info.update(load_average_end=timing.load_average(), wall_s=round(time.time() - t_start, 1))
     doc = dict(machine=info, results=res)

@@ -42,7 +42,7 @@ from jaxflight.core.pytree import pytree_dataclass, static_field
 from jaxflight.core.dispersion import Dispersion, element_entry
 from jaxflight.environment.atmosphere import SEA_LEVEL_DENSITY
 from jaxflight.core.state import Controls
-from jaxflight.core.tables import TableArrays, coefficients
+from jaxflight.core.tables import TableArrays, coefficients, lifting_line_terms
 
 _RAD2DEG = 180.0 / math.pi
 #: Name of the body loads (force, moment) for ``jax.checkpoint`` policies.
@@ -137,6 +137,8 @@ class ElementParams:
       area: (E,) [m^2].
       table: ``TableArrays`` rows of the element.
       stall_alpha: (E, 2) [deg]; stall_check: (E,) 1.0 for stall-watched elements.
+      lifting_line: ``tables.lifting_line_terms(table)``, computed once for all
+        elements (a tuple of (E,), (E,), (E, 3)).
       cl_scale, cl_offset, cd_scale, cd_offset, incidence_offset: the lane's
         per-element dispersion (``jaxflight.core.dispersion``): (E,) arrays,
         tuples of E entries (None or a neutral Python float: not dispersed),
@@ -167,6 +169,7 @@ class ElementParams:
     table: TableArrays
     stall_alpha: jax.Array
     stall_check: jax.Array
+    lifting_line: Any = None
     cl_scale: Any = None
     cl_offset: Any = None
     cd_scale: Any = None
@@ -182,7 +185,7 @@ class ElementParams:
 _DISPERSION_FIELDS = ("cl_scale", "cl_offset", "cd_scale", "cd_offset", "incidence_offset")
 #: ``ElementParams`` fields of the nominal aircraft, (E, ...) each.
 _NOMINAL_FIELDS = ("r", "normal0", "chord0", "incidence_mix", "deflection_mix", "area", "table", "stall_alpha",
-                   "stall_check")
+                   "stall_check", "lifting_line")
 
 
 KERNELS = ("unrolled", "vectorised")
@@ -197,7 +200,7 @@ def element_params(aircraft: Aircraft, dispersion: Dispersion | None = None, ker
     return ElementParams(r=aircraft.r, normal0=normal0, chord0=chord0, incidence_mix=aircraft.incidence_mix,
                          deflection_mix=aircraft.deflection_mix, area=aircraft.area, table=aircraft.tables,
                          stall_alpha=aircraft.stall_alpha, stall_check=aircraft.stall_check,
-                         seed_angle=aircraft.angle_of_attack == "seed", kernel=kernel,
+                         lifting_line=lifting_line_terms(aircraft.tables), seed_angle=aircraft.angle_of_attack == "seed", kernel=kernel,
                          control_terms=aircraft.control_pattern, **disp)
 
 
@@ -318,7 +321,8 @@ def element_aero(el: ElementParams, v: m.Vec, turn, deflection, density):
     sin_a, cos_a = jnp.where(has_plane, sin_dir, 0.0), jnp.where(has_plane, cos_dir, 1.0)
 
     cl, cd = coefficients(alpha, sin_a, cos_a, deflection, el.table, cl_scale=el.cl_scale,
-                          cl_offset=el.cl_offset, cd_scale=el.cd_scale, cd_offset=el.cd_offset)
+                          cl_offset=el.cl_offset, cd_scale=el.cd_scale, cd_offset=el.cd_offset,
+                          lifting_line=el.lifting_line)
 
     has_v = v2 > _TINY_SPEED2
     speed = jnp.where(has_v, v2 * m.rsqrt(jnp.where(has_v, v2, 1.0)), 0.0)

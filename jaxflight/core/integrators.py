@@ -61,33 +61,34 @@ def semi_implicit(f, y: Flat, dt):
 def rk4(f, y: Flat, dt):
     """Classical fourth-order Runge-Kutta.
 
-    The first stage, f(y), is evaluated on its own (its ``aux`` is the step's
-    diagnostics); stages two to four run as a ``lax.scan`` over their
-    coefficients, so that the derivative is compiled twice instead of four
-    times (unrolled, RK4 compiled 3x slower for about 15 % more throughput).
-    The arithmetic is the textbook one, term for term: stage i evaluates f
-    at y + (c_i dt) k_{i-1}, c = (1/2, 1/2, 1), and the increment is
-    ((k1 + 2 k2) + 2 k3) + k4, over 6.
+    The four stages run as one ``lax.scan`` over their coefficients, so that
+    the derivative f is traced and compiled once (stage one in the scan as
+    well: with it outside, f was compiled twice and RK4's first call took
+    about twice Euler's; unrolled, four times, for about 15 % more
+    throughput). Stage i evaluates f at y + (c_i dt) k_{i-1}, c = (0, 1/2,
+    1/2, 1) (stage one: y + 0 k_0 with k_0 = 0, which is y), and the increment
+    is ((k1 + 2 k2) + 2 k3) + k4, over 6: the textbook arithmetic, term for
+    term. The step's ``aux`` is the first stage's (the scan's output at
+    index 0).
 
-    Reverse mode: each of the scanned stages is rematerialised
-    (``checkpointing.remat_step``: the backward pass re-runs the stage from its
-    input, keeping the body loads), whatever the rollout's policy. Saving the
-    stages' residuals instead made the RK4 gradient 2.5x slower and its
-    compile 2x longer (benchmarks/gradient_throughput.py, docs/gradients.md).
-    Values and forward-mode derivatives do not change.
+    Reverse mode: each stage is rematerialised (``checkpointing.remat_step``:
+    the backward pass re-runs the stage from its input, keeping the body
+    loads), whatever the rollout's policy. Saving the stages' residuals
+    instead made the RK4 gradient 2.5x slower and its compile 2x longer
+    (benchmarks/gradient_throughput.py, docs/gradients.md). Values and
+    forward-mode derivatives do not change.
     """
-    k1, aux = f(y)
-    k1 = jax.tree_util.tree_map(lambda a: a + jnp.zeros_like(a + 0.0 * dt), k1)
-
     def stage(carry, coeffs):
         k_prev, acc = carry
         c, w = coeffs
-        k, _ = f(_axpy(c * dt, k_prev, y))
-        return (k, jax.tree_util.tree_map(lambda s, ki: s + w * ki, acc, k)), None
+        k, aux = f(_axpy(c * dt, k_prev, y))
+        return (k, jax.tree_util.tree_map(lambda s, ki: s + w * ki, acc, k)), aux
 
-    dtype = jnp.result_type(*jax.tree_util.tree_leaves(k1))
-    coeffs = (jnp.array([0.5, 0.5, 1.0], dtype), jnp.array([2.0, 2.0, 1.0], dtype))
-    (_, acc), _ = jax.lax.scan(remat_step(stage), (k1, k1), coeffs)
+    dtype = jnp.result_type(*jax.tree_util.tree_leaves(y), dt)
+    zero = jax.tree_util.tree_map(lambda a: jnp.zeros(jnp.shape(a), dtype), y)
+    coeffs = (jnp.array([0.0, 0.5, 0.5, 1.0], dtype), jnp.array([1.0, 2.0, 2.0, 1.0], dtype))
+    (_, acc), aux = jax.lax.scan(remat_step(stage), (zero, zero), coeffs)
+    aux = jax.tree_util.tree_map(lambda a: a[0], aux)
     return _finish(_axpy(dt, jax.tree_util.tree_map(lambda a: a / 6.0, acc), y)), aux
 
 

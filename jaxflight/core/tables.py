@@ -331,7 +331,39 @@ def lifting_line(table: TableArrays, e: int, down, up):
     return lifting_line_row(jax.tree_util.tree_map(lambda x: x[e], table), down, up)
 
 
-def lifting_line_row(table: TableArrays, down, up, cl_scale=None, cl_offset=None):
+def lifting_line_terms(table: TableArrays):
+    """What ``lifting_line_row`` reads of a table that depends on the table alone, for any leading axes.
+
+    Computed once for all E elements (``jaxflight.core.aero.element_params``)
+    instead of once per element inside the unrolled kernel: the same
+    operations in the same order (so the same numbers), on (E,) arrays, which
+    makes the step's trace (and program) smaller.
+
+    Args:
+      table: ``TableArrays`` with leaves (..., K) / (..., 3, K) / (...).
+    Returns:
+      (a0_deg, induced, cl_ref): the neutral C_L slope on the segment that
+      starts at or before ``zero_lift_alpha`` [1/deg] (...), before any
+      dispersion; 1 / (pi e AR) (...) (0 without a finite wing); each
+      deflection row's C_L at ``zero_lift_alpha`` (..., 3).
+    """
+    knots, rows, x_ref = table.knots, table.cl, table.zero_lift_alpha
+    num = knots.shape[-1]
+    ds = _slope_changes(knots[..., None, :], rows)  # (..., 3, K-1)
+    a0_deg = sum(ds[..., 0, k] * (x_ref >= knots[..., k]) for k in range(num - 1))
+    span = table.span_efficiency * table.aspect_ratio
+    finite = span > 0.0
+    induced = jnp.where(finite, 1.0 / (np.pi * jnp.where(finite, span, 1.0)), 0.0)
+    cl_ref = []
+    for j in range(3):
+        out = rows[..., j, 0]
+        for k in range(num - 1):
+            out = out + ds[..., j, k] * jnp.maximum(x_ref - knots[..., k], 0.0)
+        cl_ref.append(out)
+    return a0_deg, induced, jnp.stack(cl_ref, axis=-1)
+
+
+def lifting_line_row(table: TableArrays, down, up, cl_scale=None, cl_offset=None, terms=None):
     """Lifting-line quantities of one element at flap deflection (down, up) (see the module doc).
 
     Args:
@@ -341,23 +373,17 @@ def lifting_line_row(table: TableArrays, down, up, cl_scale=None, cl_offset=None
         ``jaxflight.core.dispersion``) or None: the slope a0 and the zero-lift
         angle are those of the changed table, so that a dispersion applied in
         the step equals the same dispersion baked into the table.
+      terms: ``lifting_line_terms(table)`` if already computed, or None.
     Returns:
       (one_minus_k, alpha0_deg, induced): 1 - k with k = 1 / (1 + a0 / (pi e AR));
       the zero-lift angle at this deflection [deg]; 1 / (pi e AR) (0 without
       a finite wing, and then 1 - k = 0 exactly).
     """
-    knots, rows = table.knots, table.cl
+    a0_table, induced, cl_rows = lifting_line_terms(table) if terms is None else terms
     x_ref = table.zero_lift_alpha
-    ds = _slope_changes(knots, rows[0])
-    # slope of the neutral table on the segment that starts at or before x_ref [1/deg]
-    a0_deg = _scaled(sum(ds[k] * (x_ref >= knots[k]) for k in range(knots.shape[-1] - 1)), cl_scale, None)
-    a0_deg = jnp.maximum(a0_deg, 0.0)
-    span = table.span_efficiency * table.aspect_ratio
-    finite = span > 0.0
-    induced = jnp.where(finite, 1.0 / (np.pi * jnp.where(finite, span, 1.0)), 0.0)
+    a0_deg = jnp.maximum(_scaled(a0_table, cl_scale, None), 0.0)
     one_minus_k = 1.0 - 1.0 / (1.0 + a0_deg * _DEG_PER_RAD * induced)
-    cl_ref = _scaled(_blend(jnp.stack([_ramp_sum(x_ref, knots, rows[j]) for j in range(3)]), down, up), cl_scale,
-                     cl_offset)
+    cl_ref = _scaled(_blend(m.unstack(cl_rows), down, up), cl_scale, cl_offset)
     sloped = a0_deg > 0.0
     alpha0 = x_ref - jnp.where(sloped, cl_ref / jnp.where(sloped, a0_deg, 1.0), 0.0)
     alpha0 = (1.0 - table.symmetric) * alpha0
@@ -372,7 +398,7 @@ def element_coefficients(alpha_deg, sin_alpha, cos_alpha, deflection, table: Tab
 
 
 def coefficients(alpha_deg, sin_alpha, cos_alpha, deflection, table: TableArrays, *, cl_scale=None, cl_offset=None,
-                 cd_scale=None, cd_offset=None):
+                 cd_scale=None, cd_offset=None, lifting_line=None):
     """C_L and C_D of one element at one angle of attack and deflection.
 
     Args:
@@ -385,6 +411,7 @@ def coefficients(alpha_deg, sin_alpha, cos_alpha, deflection, table: TableArrays
       cl_scale, cl_offset, cd_scale, cd_offset: () per-lane changes of the
         table values (``jaxflight.core.dispersion``), or None: the lookup
         becomes s * lookup + o, which is the lookup of the table s * values + o.
+      lifting_line: ``lifting_line_terms(table)`` if already computed, or None.
     Returns:
       (cl, cd): two () arrays.
     """
@@ -397,7 +424,7 @@ def coefficients(alpha_deg, sin_alpha, cos_alpha, deflection, table: TableArrays
     down = m.maximum(d, 0.0)
     up = m.maximum(-d, 0.0)
     # finite wing: the table is read at the effective angle (a no-op without one: 1 - k = 0)
-    one_minus_k, alpha0, induced = lifting_line_row(table, down, up, cl_scale, cl_offset)
+    one_minus_k, alpha0, induced = lifting_line_row(table, down, up, cl_scale, cl_offset, lifting_line)
     x = x - one_minus_k * (x - alpha0)
 
     xc = m.clip(x, table.alpha_min, table.alpha_max)
