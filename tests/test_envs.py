@@ -195,3 +195,56 @@ def test_ppo_trains_end_to_end_via_cli_and_policy_round_trips(tmp_path, capsys):
     np.savez(tmp_path / "bad.npz", **data)
     with pytest.raises(ValueError, match="has shape"):
         training.load_policy(tmp_path / "bad.npz")
+
+
+def test_importing_the_environments_leaves_jax_unpatched():
+    # brax's training needs jax.device_put_replicated, which JAX 0.10 removed; the shim restores it
+    # only inside the training call (jaxflight.envs.training.train), never on import
+    code = ("import jax\n"
+            "def has():\n"
+            "    try:\n"
+            "        jax.device_put_replicated\n"
+            "        return True\n"
+            "    except AttributeError:\n"
+            "        return False\n"
+            "before = has()\n"
+            "import jaxflight.envs\n"
+            "from jaxflight.envs._compat import brax_compatible\n"
+            "after = has()\n"
+            "with brax_compatible():\n"
+            "    inside = has()\n"
+            "print(before, after, inside, has())\n")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout.split()
+    before, after, inside, left = out[-4:]
+    assert after == before and left == before and inside == "True"
+
+
+@pytest.mark.parametrize("name", NAMES)
+def test_termination_names_are_the_status_vocabulary(name):
+    from jaxflight.core import status
+
+    env = brax_envs.get_environment(name)
+    shared = tuple(c.name for c in status.TERMINATIONS)
+    assert E.TERMINATIONS == shared
+    assert env.terminations[:len(shared)] == shared
+    state = jax.jit(env.step)(jax.jit(env.reset)(jax.random.PRNGKey(0)), jnp.zeros(4))
+    assert set(env.terminations) <= set(state.metrics) and set(env.METRICS) | {"reward"} == set(state.metrics)
+
+
+def test_reset_air_is_the_wind_fields_air_at_start():
+    # the initial airspeed is relative to the local air: steady wind + the stationary Dryden draw at t = 0
+    from jaxflight.environment import wind as W
+
+    env = E.LevelFlight(turbulence="severe", wind_speed_max=10.0)
+    s = jax.jit(env.reset)(jax.random.PRNGKey(11))
+    ps, info = s.pipeline_state, s.info
+    fl = ps.flight
+    gust_body = W.dryden_output(ps.turbulence, W.dryden_parameters(float(fl.position[2]), "severe"))
+    q = np.asarray(fl.quaternion, np.float64)
+    w, v = q[0], q[1:]
+    g = np.asarray(gust_body, np.float64)
+    rotated = g + 2.0 * np.cross(v, np.cross(v, g) + w * g)  # body -> world by the unit quaternion
+    np.testing.assert_allclose(np.asarray(ps.air), np.asarray(info["wind"]) + rotated, rtol=1e-5, atol=1e-5)
+    assert float(np.linalg.norm(g)) > 0.1  # the draw is not zero
+    speed, _, _ = E.core.air_data(fl, ps.air)
+    assert 50.0 - 1e-3 <= float(speed) <= 60.0 + 1e-3  # the documented initial airspeed range, relative to the air

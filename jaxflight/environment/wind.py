@@ -277,7 +277,8 @@ def _lag_pair_covariance(h):
 def _lag_pair_step(x1, x2, h, n1, n2):
     """Exact step of the normalised cascade x1 = xi / (1 + Ts), x2 = x1 / (1 + Ts) over h = dt / T."""
     decay = jnp.exp(-h)
-    i0, i1, i2 = _lag_pair_covariance(h)
+    # one kernel for the three series (XLA:CPU otherwise re-evaluates the shared terms in three)
+    i0, i1, i2 = m.materialize(*_lag_pair_covariance(h))
     l11 = jnp.sqrt(i0)
     l21 = i1 / l11
     l22 = jnp.sqrt(jnp.maximum(i2 - l21 * l21, 0.0))
@@ -356,10 +357,12 @@ def step_noise(key, step):
     k = jnp.asarray(step).astype(jnp.uint32)
     base = _mix32(_mix32(k ^ words[1]) ^ words[0])
     golden = jnp.uint32(0x9E3779B9)
-    bits = jnp.stack([_mix32(base + golden * jnp.uint32(j + 1)) for j in range(3)])  # (3,) uint32
-    halves = jnp.concatenate([bits >> jnp.uint32(16), bits & jnp.uint32(0xFFFF)])[:NOISE_DIM]
-    unit = (halves.astype(jnp.float32) + 0.5) * (1.0 / 65536.0)  # (0, 1), mean 1/2
-    return (unit - 0.5) * (2.0 * math.sqrt(3.0))
+    bits = [_mix32(base + golden * jnp.uint32(j + 1)) for j in range(3)]
+    halves = ([b >> jnp.uint32(16) for b in bits] + [b & jnp.uint32(0xFFFF) for b in bits])[:NOISE_DIM]
+    # stacked only as floats: a consumer that unstacks them (WindField.step) then computes the five in
+    # one kernel sharing ``base`` (a stack of the integer words split them into a loop per word)
+    unit = [(h.astype(jnp.float32) + 0.5) * (1.0 / 65536.0) for h in halves]  # (0, 1), mean 1/2
+    return jnp.stack([(u - 0.5) * (2.0 * math.sqrt(3.0)) for u in unit])
 
 
 def dryden_sample(key, steps: int, dt, airspeed, params: DrydenParameters, stationary_start: bool = True):

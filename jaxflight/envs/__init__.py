@@ -26,13 +26,10 @@ except ImportError as err:  # pragma: no cover - depends on the installation
     raise ImportError("jaxflight.envs needs brax, which is not installed: pip install -e \".[rl]\" "
                       "(or pip install brax)") from err
 
-from jaxflight.envs._compat import ensure_brax_compatible
-
-ensure_brax_compatible()
-
 from jaxflight.envs.core import (
     ACTION_SCALE,
     ACTION_SIZE,
+    TERMINATIONS,
     FlightEnv,
     FlightPipelineState,
     action_to_controls,
@@ -60,6 +57,7 @@ __all__ = [
     "ACTION_SIZE",
     "ENVIRONMENTS",
     "PID_GAINS",
+    "TERMINATIONS",
     "DispersionSampler",
     "Controller",
     "Evaluation",

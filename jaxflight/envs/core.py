@@ -82,6 +82,9 @@ ACTION_SCALE = (0.15, 0.5, 0.5, 0.5)
 ACTION_SIZE = 4
 #: Size of ``attitude_observation``.
 ATTITUDE_OBS = 8
+#: Why an episode ends, every environment (module doc; ``state.metrics`` keys, in this order); a task
+#: may add its own after them (``WaypointFollow``: "finished"). The codes' messages: ``core.status.TERMINATIONS``.
+TERMINATIONS = ("ground", "stall_spin", "out_of_box", "nonfinite")
 
 
 @pytree_dataclass
@@ -158,10 +161,15 @@ def attitude_observation(flight: State, air):
       6: angle of attack alpha, body/air, rad, / 0.25
       7: sideslip beta, body/air, rad, / 0.25
     """
+    return jnp.stack(attitude_terms(flight, air))
+
+
+def attitude_terms(flight: State, air) -> list:
+    """``attitude_observation`` as a list of 8 () arrays (before stacking)."""
     roll, pitch, _ = flight_angles(quat4(flight.quaternion))
     w = flight.angular_velocity
     _, alpha, beta = air_data(flight, air)
-    return jnp.stack([jnp.sin(roll), jnp.cos(roll), jnp.sin(pitch), w[0], -w[1], -w[2], alpha / 0.25, beta / 0.25])
+    return [jnp.sin(roll), jnp.cos(roll), jnp.sin(pitch), w[0], -w[1], -w[2], alpha / 0.25, beta / 0.25]
 
 
 class FlightEnv(Env):
@@ -235,13 +243,14 @@ class FlightEnv(Env):
         """Inverse of ``action_to_controls`` (not clipped)."""
         return controls_to_action(controls, self.action_trim)
 
-    def _wind_field(self, info: dict) -> wind_mod.WindField:
+    def _wind_field(self, info: dict, turbulence_start=None) -> wind_mod.WindField:
+        """The lane's ``WindField`` (steady wind + Dryden); ``turbulence_start``: its (5,) stationary draws."""
         steady = info["wind"]
         return wind_mod.WindField(
             steady=(steady[0], steady[1], steady[2]),
             turbulence_key=info["turbulence_key"] if self.turbulence is not None else None,
-            turbulence_scale=self.turbulence_scale, severity=self.turbulence or "light",
-            ground_altitude=self.ground_altitude)
+            turbulence_start=turbulence_start, turbulence_scale=self.turbulence_scale,
+            severity=self.turbulence or "light", ground_altitude=self.ground_altitude)
 
     def reset(self, rng: jax.Array) -> EnvState:
         """A fresh episode: dispersed aircraft, initial state, wind, turbulence and task targets from ``rng``."""
@@ -252,21 +261,21 @@ class FlightEnv(Env):
         speed = self.wind_speed_max * jax.random.uniform(kw[0])
         steady = wind_mod.steady_wind(speed, jax.random.uniform(kw[1], minval=-math.pi, maxval=math.pi))
         flight = initial_state(**init)
+        info = {"dispersion": dispersion, "wind": steady, "turbulence_key": jax.random.key_data(k_turb)
+                if jnp.issubdtype(k_turb.dtype, jax.dtypes.prng_key) else k_turb,
+                "sim_step": jnp.zeros((), jnp.int32), **task_info}
         # the initial airspeed and attitude are relative to the local air (steady + turbulence at t = 0)
-        turb0 = wind_mod.DrydenState(*(jnp.zeros(()) for _ in range(5)))
-        air = steady
-        if self.turbulence is not None:
-            turb0 = wind_mod.dryden_stationary(jax.random.normal(k_init, (wind_mod.NOISE_DIM,)))
-            gust = wind_mod.dryden_output(turb0, self._dryden_params(flight.position[2]))
-            air = steady + m.stack(m.quat_rotate(quat4(flight.quaternion), gust))
+        field = self._wind_field(info, jax.random.normal(k_init, (wind_mod.NOISE_DIM,)))
+        y0 = flatten_state(flight)
+        turb0 = field.init(y0)
+        air = m.stack(field.air_at_start(y0, turb0))
+        if self.turbulence is None:  # the pipeline keeps a (zero) filter state either way
+            turb0 = wind_mod.DrydenState(*(jnp.zeros(()) for _ in range(wind_mod.NOISE_DIM)))
         flight = flight.replace(velocity=flight.velocity + air)
         zero = jnp.zeros((), jnp.float32)
         pipeline = FlightPipelineState(flight=flight, turbulence=turb0, air=air,
                                        controls=self.action_to_controls(jnp.zeros(ACTION_SIZE)), stall_time=zero,
                                        stall=jnp.zeros((), bool), time=zero, task=self._initial_task_state())
-        info = {"dispersion": dispersion, "wind": steady, "turbulence_key": jax.random.key_data(k_turb)
-                if jnp.issubdtype(k_turb.dtype, jax.dtypes.prng_key) else k_turb,
-                "sim_step": jnp.zeros((), jnp.int32), **task_info}
         pipeline = self._update_task_state(pipeline, info)
         obs = self._observation(pipeline, info)
         metrics = {"reward": zero, **{name: zero for name in self.METRICS}}
@@ -296,9 +305,6 @@ class FlightEnv(Env):
 
     # ------------------------------------------------------------------ physics
 
-    def _dryden_params(self, altitude):
-        return wind_mod.dryden_parameters(altitude - self.ground_altitude, self.turbulence, self.turbulence_scale)
-
     def _advance(self, ps: FlightPipelineState, info: dict, controls: Controls):
         """``substeps`` simulator steps under ``controls`` (the core's ``fly_steps``), guarded once."""
         flight = stepping.Flight(aircraft=self.aircraft, controller=stepping.ConstantControls(controls),
@@ -307,8 +313,7 @@ class FlightEnv(Env):
         y0 = flatten_state(ps.flight)
         carry = stepping.Carry(y0, ps.flight.status, (), ps.turbulence if self.turbulence is not None else (), ())
         keep = lambda c, out: (out.diagnostics.stall, m.stack(out.wind))
-        new, (stall, air) = stepping.fly_steps(flight, carry, info["sim_step"], self.substeps, keep=keep)
-        new = stepping.guard_carry(flight, carry, new, info["sim_step"])
+        new, (stall, air) = _fly_record(flight, carry, info["sim_step"], self.substeps, keep=keep)
         stall, air = stall[-1], air[-1]
         cdt = self.control_dt
         ps = ps.replace(flight=unflatten_state(new.y, new.status),
@@ -319,28 +324,40 @@ class FlightEnv(Env):
         return ps, info
 
     def _termination(self, ps: FlightPipelineState, info: dict) -> dict:
-        """Termination flags (() bool each): ground, stall_spin, out_of_box, nonfinite."""
+        """Termination flags, {name in ``TERMINATIONS``: () bool} (a task may add its own)."""
         pos = ps.flight.position
         w = ps.flight.angular_velocity
         rate = jnp.sqrt(jnp.sum(w * w))
         out = (jnp.abs(pos[0]) > self.box_half_width) | (jnp.abs(pos[1]) > self.box_half_width) | \
             (pos[2] > self.ceiling) | self._task_out_of_box(ps, info)
-        return {"ground": pos[2] <= self.ground_altitude,
-                "stall_spin": (ps.stall & (rate > self.spin_rate)) | (ps.stall_time >= self.stall_time_limit),
-                "out_of_box": out,
-                "nonfinite": ps.flight.status != 0}
+        flags = (pos[2] <= self.ground_altitude,
+                 (ps.stall & (rate > self.spin_rate)) | (ps.stall_time >= self.stall_time_limit),
+                 out,
+                 ps.flight.status != 0)
+        return dict(zip(TERMINATIONS, flags, strict=True))
 
     def _observation(self, ps: FlightPipelineState, info: dict):
-        task = self._task_observation(ps, info)
         prev = jnp.clip(self.controls_to_action(ps.controls), -3.0, 3.0)
-        obs = jnp.concatenate([task, attitude_observation(ps.flight, ps.air), prev])
+        terms = [*self._task_observation(ps, info), *attitude_terms(ps.flight, ps.air),
+                 *(prev[..., i] for i in range(ACTION_SIZE))]
+        # every entry in one kernel, stacked once: XLA:CPU evaluates each entry of a stacked vector in
+        # a loop of its own, repeating the attitude and air-data terms the entries share
+        obs = jnp.stack(m.materialize(*terms))
         # clipped to [-10, 10]; a non-finite entry (only on a lane the simulator already flagged) reads 0
         return jnp.clip(jnp.where(jnp.isfinite(obs), obs, 0.0), -10.0, 10.0).astype(jnp.float32)
 
     # ------------------------------------------------------------------ task hooks
 
     OBSERVATION_SIZE = 0
+    #: ``state.metrics`` beyond "reward": the task's terms, then ``TERMINATIONS`` and ``TASK_TERMINATIONS``.
     METRICS: tuple = ()
+    #: The task's own termination flags (after ``TERMINATIONS``).
+    TASK_TERMINATIONS: tuple = ()
+
+    @property
+    def terminations(self) -> tuple:
+        """Names of every termination flag of this environment."""
+        return TERMINATIONS + tuple(self.TASK_TERMINATIONS)
 
     def _sample_task(self, key):
         """(task info dict, ``initial_state`` kwargs) for one episode."""
@@ -352,7 +369,8 @@ class FlightEnv(Env):
     def _update_task_state(self, ps: FlightPipelineState, info: dict) -> FlightPipelineState:
         return ps
 
-    def _task_observation(self, ps: FlightPipelineState, info: dict):
+    def _task_observation(self, ps: FlightPipelineState, info: dict) -> list:
+        """The task's leading observation entries, a list of () arrays."""
         raise NotImplementedError
 
     def _task_reward(self, prev: FlightPipelineState, ps: FlightPipelineState, info: dict):
@@ -365,6 +383,13 @@ class FlightEnv(Env):
     def autopilot_targets(self, state: EnvState) -> AutopilotTargets:
         """What the PID autopilot should hold now (altitude [m], airspeed [m/s], heading [rad])."""
         raise NotImplementedError
+
+
+# fly_record: the core's ``stepping.fly_record(flight, carry, k0, n)`` once it has one (issue 21)
+def _fly_record(flight: stepping.Flight, carry: stepping.Carry, k0, n: int, *, keep=None):
+    """``n`` steps from global step ``k0`` (``stepping.fly_steps``), then the guard once: (carry, kept)."""
+    new, kept = stepping.fly_steps(flight, carry, k0, n, keep=keep)
+    return stepping.guard_carry(flight, carry, new, k0), kept
 
 
 def any_flag(flags):

@@ -118,7 +118,7 @@ def evaluate(env: FlightEnv, controller: Controller, key, *, n: int, steps: int,
     """
     k_reset, k_act = jax.random.split(key)
     reset_keys = jax.random.split(k_reset, n)
-    names = tuple(k for k in ("ground", "stall_spin", "out_of_box", "nonfinite", "finished") if k in env.METRICS)
+    names = env.terminations
 
     def lane(reset_key, act_key):
         s0 = env.reset(reset_key)

@@ -44,7 +44,7 @@ import jax
 import jax.numpy as jnp
 
 from jaxflight.control.autopilot import AutopilotTargets, flight_angles, wrap_angle
-from jaxflight.envs.core import FlightEnv, FlightPipelineState, air_data, control_penalty, quat4
+from jaxflight.envs.core import TERMINATIONS, FlightEnv, FlightPipelineState, air_data, control_penalty, quat4
 
 _DEG = math.pi / 180.0
 
@@ -58,8 +58,7 @@ class LevelFlight(FlightEnv):
     """
 
     OBSERVATION_SIZE = 17
-    METRICS = ("altitude_error", "heading_error_deg", "airspeed_error", "ground", "stall_spin", "out_of_box",
-               "nonfinite")
+    METRICS = ("altitude_error", "heading_error_deg", "airspeed_error", *TERMINATIONS)
 
     def __init__(self, *, altitude_step: float = 60.0, heading_step_deg: float = 45.0,
                  airspeed_range: tuple = (48.0, 60.0), max_altitude_error: float = 200.0, **kwargs):
@@ -88,7 +87,7 @@ class LevelFlight(FlightEnv):
 
     def _task_observation(self, ps, info):
         e_h, e_psi, e_v = self.errors(ps, info)
-        return jnp.stack([e_h / 50.0, ps.flight.velocity[2] / 10.0, e_v / 10.0, jnp.sin(e_psi), jnp.cos(e_psi)])
+        return [e_h / 50.0, ps.flight.velocity[2] / 10.0, e_v / 10.0, jnp.sin(e_psi), jnp.cos(e_psi)]
 
     def _task_reward(self, prev, ps, info):
         e_h, e_psi, e_v = self.errors(ps, info)

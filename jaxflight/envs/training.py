@@ -30,6 +30,8 @@ from brax.training.acme import running_statistics, specs
 from brax.training.agents.ppo import networks as ppo_networks
 from brax.training.agents.ppo import train as ppo
 
+from jaxflight.envs._compat import brax_compatible
+
 #: PPO settings used by ``jaxflight train`` (CPU-sized: small networks, 10 Hz control).
 DEFAULTS = {"num_envs": 256, "episode_length": 300, "unroll_length": 20, "batch_size": 256, "num_minibatches": 8,
             "num_updates_per_batch": 4, "discounting": 0.99, "learning_rate": 3e-4, "entropy_cost": 1e-3,
@@ -87,9 +89,11 @@ def train(env_name: str = "jaxflight_level_flight", *, num_timesteps: int, seed:
     network_factory = functools.partial(ppo_networks.make_ppo_networks, policy_hidden_layer_sizes=tuple(hidden),
                                         value_hidden_layer_sizes=tuple(value_hidden))
     start = time.perf_counter()
-    make_policy, params, metrics = ppo.train(environment=env, num_timesteps=int(num_timesteps), seed=int(seed),
-                                             num_evals=int(num_evals), num_eval_envs=int(num_eval_envs),
-                                             network_factory=network_factory, progress_fn=progress_fn, **settings)
+    with brax_compatible():
+        make_policy, params, metrics = ppo.train(environment=env, num_timesteps=int(num_timesteps), seed=int(seed),
+                                                 num_evals=int(num_evals), num_eval_envs=int(num_eval_envs),
+                                                 network_factory=network_factory, progress_fn=progress_fn,
+                                                 **settings)
     wall = time.perf_counter() - start
     config = {"format": "jaxflight-ppo-policy-1", "env_name": env_name, "env_kwargs": env_kwargs,
               "observation_size": int(env.observation_size), "action_size": int(env.action_size),

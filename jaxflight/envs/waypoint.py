@@ -48,7 +48,7 @@ import jax.numpy as jnp
 
 from jaxflight.core import vecmath as m
 from jaxflight.control.autopilot import AutopilotTargets, flight_angles, wrap_angle
-from jaxflight.envs.core import FlightEnv, air_data, control_penalty, quat4
+from jaxflight.envs.core import TERMINATIONS, FlightEnv, air_data, control_penalty, quat4
 
 _DEG = math.pi / 180.0
 
@@ -61,8 +61,8 @@ class WaypointFollow(FlightEnv):
     """
 
     OBSERVATION_SIZE = 22
-    METRICS = ("waypoints_captured", "distance", "airspeed_error", "ground", "stall_spin", "out_of_box",
-               "nonfinite", "finished")
+    TASK_TERMINATIONS = ("finished",)
+    METRICS = ("waypoints_captured", "distance", "airspeed_error", *TERMINATIONS, *TASK_TERMINATIONS)
 
     def __init__(self, *, num_waypoints: int = 4, capture_radius: float = 100.0, target_airspeed: float = 55.0,
                  **kwargs):
@@ -130,9 +130,9 @@ class WaypointFollow(FlightEnv):
         nf, nl, _, _ = self._relative(ps, nxt)
         err = self.bearing_error(ps, info)
         speed, _, _ = air_data(ps.flight, ps.air)
-        return jnp.stack([fwd / 500.0, left / 500.0, up / 500.0, jnp.sin(err), jnp.cos(err), ps.task["distance"] / 1000.0,
-                          (speed - info["target_airspeed"]) / 10.0, ps.flight.velocity[2] / 10.0,
-                          jnp.where(has_next, nf, 0.0) / 1000.0, jnp.where(has_next, nl, 0.0) / 1000.0])
+        return [fwd / 500.0, left / 500.0, up / 500.0, jnp.sin(err), jnp.cos(err), ps.task["distance"] / 1000.0,
+                (speed - info["target_airspeed"]) / 10.0, ps.flight.velocity[2] / 10.0,
+                jnp.where(has_next, nf, 0.0) / 1000.0, jnp.where(has_next, nl, 0.0) / 1000.0]
 
     def _task_reward(self, prev, ps, info):
         t = ps.task
@@ -146,7 +146,8 @@ class WaypointFollow(FlightEnv):
 
     def _termination(self, ps, info):
         bits = super()._termination(ps, info)
-        bits["finished"] = ps.task["index"] >= self.num_waypoints
+        (finished,) = self.TASK_TERMINATIONS
+        bits[finished] = ps.task["index"] >= self.num_waypoints
         return bits
 
     def autopilot_targets(self, state) -> AutopilotTargets:
