@@ -5,7 +5,13 @@
 # What users run (XLA's defaults) is checked against this in test_default_codegen.py, in a
 # subprocess with the flag removed. jaxlib 0.11 removed the flag: there the suite compiles
 # with XLA's defaults. Set before any computation (XLA reads XLA_FLAGS when a backend starts).
+import os
+
 from jaxflight.core.compilation import use_classic_cpu_emitters
+
+# The tests (and the commands they start) do not write the user's compilation cache, which the
+# jaxflight command keeps by default (jaxflight.cli.configure_compile_cache); test_cli checks it.
+os.environ.setdefault("JAXFLIGHT_COMPILE_CACHE", "0")
 
 CLASSIC_EMITTERS = use_classic_cpu_emitters()
 

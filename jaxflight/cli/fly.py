@@ -1,6 +1,7 @@
 """``jaxflight fly``: the seed's real-time flight, in the browser.
 
     jaxflight fly [--aircraft A] [--port P] [--integrator rk4|semi_implicit] [--acmi FILE] [--fgfs HOST:PORT]
+    jaxflight fly --exit-when-ready      # trim and compile only (fills the compilation cache), then exit
 
 Serves a page on http://127.0.0.1:P/ (printed; nothing is opened or reached on the network
 except FlightGear's HOST:PORT when asked): the aircraft flown live from the keyboard (arrows:
@@ -26,6 +27,9 @@ def register(subparsers) -> None:
     p.add_argument("--integrator", default="rk4", choices=["rk4", "semi_implicit"],
                    help="time stepping (default rk4)")
     p.add_argument("--dt", type=float, default=0.01, help="time step [s] (default 0.01)")
+    p.add_argument("--exit-when-ready", action="store_true",
+                   help="trim and compile, print the time to ready, then exit without serving (e.g. to fill the "
+                        "compilation cache, or to time a start)")
     from jaxflight.export.options import add_arguments
 
     add_arguments(p)
@@ -54,6 +58,8 @@ def run(args) -> int:
     trim = sim.trim_controls
     print(f"  ready in {time.perf_counter() - t0:.1f} s; trim: throttle {trim['throttle']:.3f}, "
           f"elevator {trim['elevator']:+.3f}, body angle of attack {sim.trim_alpha_deg:.2f} deg", flush=True)
+    if args.exit_when_ready:
+        return 0
     ref = options.reference(args)
     acmi_path, fg_address = getattr(args, "acmi", None), getattr(args, "fgfs", None)
     acmi = fgfs = None

@@ -69,14 +69,6 @@ def main(args: argparse.Namespace) -> int:
     if args.coordinator is not None:
         jax.distributed.initialize(coordinator_address=args.coordinator, num_processes=args.num_processes,
                                    process_id=args.process_id)
-    cache = os.environ.get("JAXFLIGHT_COMPILATION_CACHE", str(Path.home() / ".cache" / "jaxflight" / "xla"))
-    if cache and cache.lower() != "off":
-        try:
-            jax.config.update("jax_compilation_cache_dir", cache)
-            jax.config.update("jax_persistent_cache_min_compile_time_secs", 1.0)
-        except Exception as err:  # noqa: BLE001 - a cache is an optimisation only
-            print(f"jaxflight montecarlo: no compilation cache ({err})", file=sys.stderr)
-
     from jaxflight.montecarlo import default_scenario, load_scenario, run
     from jaxflight.montecarlo.checkpoint import save_json
 
