@@ -39,7 +39,7 @@ from jaxflight.core.stepping import (
     start,
     status_of,
 )
-from jaxflight.environment.atmosphere import ISA, STANDARD_GRAVITY
+from jaxflight.core.atmosphere import ISA, STANDARD_GRAVITY
 
 ControlsLike = Controls | Callable[[jax.Array, State], Controls]
 WindLike = jax.Array | Callable[[jax.Array, State], jax.Array] | None
