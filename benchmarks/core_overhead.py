@@ -10,7 +10,11 @@ float32, explicit Euler, same XLA flags and devices:
   the batch sharded over the host devices;
 * ``bare_lane``: the same with per-lane ``Controls`` (each lane its own throttle, elevator,
   aileron, rudder and flap, held constant): what every feature flies, since no Monte Carlo lane,
-  environment or autopilot shares its controls (XLA cannot fold them into the tables);
+  environment or autopilot shares its controls (XLA cannot fold them into the tables; it can
+  still blend each lane's tables once, outside the step loop, since they are constant in time);
+* ``bare_step_controls``: per-lane controls that change every step (each lane's elevator, aileron
+  and rudder plus a small damping term on its body rates, as a controller's would): the table
+  blend and axis rotation then happen per lane and per step, as in the Monte Carlo lane;
 * ``dispersed``: the same with a per-lane ``Dispersion`` (the default scenario's: mass,
   inertia, CG, thrust, wing C_L / C_D scales, panel incidences) applied inside the step;
 * ``batched_aircraft``: the same fleet as per-lane copies of the whole ``Aircraft`` (every
@@ -36,7 +40,7 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
 
-PARTS = ("bare_lane", "dispersed", "batched_aircraft", "montecarlo", "env")
+PARTS = ("bare_lane", "bare_step_controls", "dispersed", "batched_aircraft", "montecarlo", "env")
 
 
 def build(n: int, parts: tuple = PARTS, steps: int = 1000):
@@ -94,6 +98,21 @@ def build(n: int, parts: tuple = PARTS, steps: int = 1000):
         lane_fn, compile_s["bare_lane"] = fleet(jax.vmap(lambda s, c: jf.rollout(ac, s, c, 0.01, steps)[0]),
                                                 states, per_lane)
         calls["bare_lane"] = (lambda k: [jax.block_until_ready(lane_fn(states, per_lane)) for _ in range(k)], n * steps)
+    if "bare_step_controls" in parts:
+        base = put(jf.Controls(throttle=0.3 + 0.05 * jnp.sin(jnp.arange(n, dtype=jnp.float32)),
+                               elevator=0.05 + 0.01 * jnp.cos(jnp.arange(n, dtype=jnp.float32)),
+                               aileron=jnp.zeros(n), rudder=jnp.zeros(n), flap=jnp.zeros(n)))
+
+        def damped(s, c):
+            # body rates x fwd / y port / z up: aerospace p = w_x, q = -w_y, r = -w_z
+            fn = lambda t, st: jf.Controls(throttle=c.throttle, elevator=c.elevator + 0.05 * st.angular_velocity[1],
+                                           aileron=c.aileron - 0.05 * st.angular_velocity[0],
+                                           rudder=c.rudder + 0.05 * st.angular_velocity[2], flap=0.0)
+            return jf.rollout(ac, s, fn, 0.01, steps)[0]
+
+        step_fn, compile_s["bare_step_controls"] = fleet(jax.vmap(damped), states, base)
+        calls["bare_step_controls"] = (lambda k: [jax.block_until_ready(step_fn(states, base)) for _ in range(k)],
+                                       n * steps)
     if "dispersed" in parts:
         disp_fn, compile_s["dispersed"] = fleet(jax.vmap(lambda s, d: jf.rollout(ac, s, u, 0.01, steps, dispersion=d)[0]),
                                                 states, dispersion)
