@@ -111,3 +111,34 @@ def test_the_monte_carlo_lane_flies_the_dispersion_it_drew(x64):
     assert moved > 50.0  # it flew (about 110 m in 2 s)
     for x, y in zip(jax.tree_util.tree_leaves(a), jax.tree_util.tree_leaves(b)):
         np.testing.assert_allclose(np.asarray(x), np.asarray(y), **TOL64)
+
+def test_sample_dispersion_draws_the_spec_distributions():
+    """``sample_dispersion``'s draws have the spec's distributions (scipy's truncated normal and uniform)."""
+    from scipy import stats
+
+    from jaxflight.core.dispersion import DispersionSpec, Distribution, ElementGroupSpec, sample_dispersion
+
+    ac = jf.bourg()
+    wing = ("port flap", "starboard flap")
+    # one group: a later group holding the same elements would reset these fields (see sample_dispersion)
+    spec = DispersionSpec(mass_scale=Distribution("normal", 1.0, 0.04, 0.85, 1.15),
+                          thrust_scale=Distribution("uniform", 0.9, 1.1),
+                          elements=(ElementGroupSpec(wing, cd_scale=Distribution("normal", 1.0, 0.1),
+                                                     incidence_deg=Distribution("normal", 0.0, 0.2)),))
+    n = 4096
+    d = jax.jit(jax.vmap(lambda k: sample_dispersion(k, spec, ac)))(jax.random.split(jax.random.PRNGKey(3), n))
+    assert d.inertia_scale is None and d.cg_offset is None  # constant and neutral: not dispersed
+    members = [ac.element_names.index(e) for e in wing]
+    assert all(np.all(np.asarray(d.cl_scale[e]) == 1.0) for e in members)  # a group's unset fields are neutral
+    for ref, x in ((stats.truncnorm(-3.75, 3.75, loc=1.0, scale=0.04), d.mass_scale),
+                   (stats.uniform(0.9, 0.2), d.thrust_scale),
+                   (stats.norm(1.0, 0.1), d.cd_scale[members[0]]),
+                   (stats.norm(0.0, np.radians(0.2)), d.incidence_offset[members[1]])):
+        x = np.asarray(x, np.float64)
+        assert abs(x.mean() - ref.mean()) < 4.0 * ref.std() / np.sqrt(n)
+        assert abs(x.std() / ref.std() - 1.0) < 4.0 * np.sqrt(0.5 / n) * 1.5  # kurtosis margin
+        assert stats.kstest(x, ref.cdf).pvalue > 1e-3
+    assert not np.array_equal(np.asarray(d.cd_scale[members[0]]), np.asarray(d.cd_scale[members[1]]))
+    assert not np.array_equal(np.asarray(d.incidence_offset[members[0]]), np.asarray(d.incidence_offset[members[1]]))
+    others = [e for e in range(ac.num_elements) if e not in members]
+    assert all(d.cl_scale[e] is None and d.cd_scale[e] is None and d.incidence_offset[e] is None for e in others)

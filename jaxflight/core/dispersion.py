@@ -345,6 +345,12 @@ def sample_dispersion(key, spec: DispersionSpec, aircraft: Aircraft, prefix: str
     floats (folded into the step); fields whose draws are all constant and neutral
     (1 for a scale, 0 for an offset) are None (not dispersed). Incidences are returned in
     radians. The Monte Carlo lane (``prefix`` "dispersions") and the environments use it.
+
+    Groups are applied in order, and a group sets all five fields of each of its elements,
+    its unset ones to their neutral constants: a later group holding the same elements
+    replaces an earlier group's draws. (The shipped default scenario has this: its second
+    group, the panel incidences, resets the first group's wing C_L / C_D draws to 1: a known
+    issue, kept until the default scenario's results are deliberately changed.)
     """
     spec = DispersionSpec.of(spec)
     values = {f: draw(getattr(spec, f), key, f"{prefix}.{f}") for f in SPEC_FIELDS}
