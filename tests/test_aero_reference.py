@@ -180,7 +180,7 @@ def test_control_pattern_lists_the_nonzero_mix_entries(bourg64):
 def test_per_lane_loads_read_only_the_moving_controls_and_match_the_full_mix(bourg64):
     """Per-lane controls (inside and beyond their ranges): the loads the pattern builds equal those of the
     full (E, 4) mixes, every zero entry multiplied in (the formulation before the pattern)."""
-    from jaxflight.core import aero
+    from jaxflight.core import aero, element_rule, elements
 
     rng = np.random.default_rng(11)
     n = 64
@@ -188,12 +188,12 @@ def test_per_lane_loads_read_only_the_moving_controls_and_match_the_full_mix(bou
                                                                           "rudder", "flap")})
     v_air = tuple(jnp.asarray(x) for x in (rng.uniform(20, 70, n), rng.uniform(-8, 8, n), rng.uniform(-10, 10, n)))
     omega = tuple(jnp.asarray(rng.uniform(-0.5, 0.5, n)) for _ in range(3))
-    params = aero.element_params(bourg64)
+    params = elements.element_params(bourg64)
     assert params.control_terms == bourg64.control_pattern
 
     def loads(p, v, w, c):
         c = aero.clipped_controls(c)
-        out = aero.summed_element_loads(p, v, w, (c.aileron, c.elevator, c.rudder, c.flap), 1.1, (0.0, 0.0, 0.0))
+        out = element_rule.summed_element_loads(p, v, w, (c.aileron, c.elevator, c.rudder, c.flap), 1.1, (0.0, 0.0, 0.0))
         return (*out[0], *out[1], *out[2])
 
     fast = jax.jit(jax.vmap(lambda v, w, c: loads(params, v, w, c)))(v_air, omega, u)

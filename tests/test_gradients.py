@@ -18,7 +18,7 @@ import pytest
 from jax.test_util import check_grads
 
 import jaxflight as jf
-from jaxflight.core import aero, checkpointing
+from jaxflight.core import aero, checkpointing, element_rule, element_sums, elements
 from jaxflight.core import vecmath as m
 from jaxflight.core.dispersion import Dispersion
 
@@ -43,7 +43,7 @@ def _loads(fn, params, force0=(150.0, 0.0, 0.0)):
 
 def _unrolled(params, *args):
     """The unrolled loop as a plain formula (JAX differentiates the forward kernel's own code)."""
-    out = aero._unrolled_element_sum(params, *args)
+    out = element_sums.unrolled_element_sum(params, *args)
     return out[0], out[1], out[2], out[3]
 
 
@@ -79,11 +79,11 @@ def test_element_rule_matches_formula_derivatives_and_central_differences(x64, k
     and of the unrolled loop (the forward kernel's own code), central differences of the value, and
     its VJP against the formula's VJP and against its own JVP (<ct, J t> = <J^T ct, t>)."""
     ac = _aircraft(kind)
-    params = aero.element_params(ac)
+    params = elements.element_params(ac)
     conds = [_condition(*CONDITIONS[k]) for k in CONDITIONS]
     cond = jax.tree_util.tree_map(lambda *x: jnp.stack(x), *conds)
-    rule, vectorised, unrolled = (_loads(fn, params) for fn in (aero.summed_element_loads,
-                                                                aero.vectorised_element_sum, _unrolled))
+    rule, vectorised, unrolled = (_loads(fn, params) for fn in (element_rule.summed_element_loads,
+                                                                element_sums.vectorised_element_sum, _unrolled))
     rng = np.random.default_rng(1)
     t = jax.tree_util.tree_map(lambda x: jnp.asarray(rng.standard_normal(x.shape)), cond)
     jvp = lambda f: jax.jit(jax.vmap(lambda c, tc: jax.jvp(f, c, tc)))
@@ -110,11 +110,11 @@ def test_element_rule_at_singular_points_is_finite_and_the_formulas(x64):
     straight from behind: the angle's branch cut) the rule equals the formula's derivative (the
     double-where guards give zero where the flow has no direction) and stays finite in both modes."""
     ac = jf.bourg()
-    params = aero.element_params(ac)
+    params = elements.element_params(ac)
     points = [((0.0, 0.0, 0.0), (0.0, 0.0, 0.0)), ((0.0, 0.0, -40.0), (0.0, 0.0, 0.0)),
               ((-45.0, 0.0, 0.0), (0.0, 0.0, 0.0))]
     cond = jax.tree_util.tree_map(lambda *x: jnp.stack(x), *[_condition(v, w, s=(0.0,) * 4) for v, w in points])
-    rule, vectorised = _loads(aero.summed_element_loads, params), _loads(aero.vectorised_element_sum, params)
+    rule, vectorised = _loads(element_rule.summed_element_loads, params), _loads(element_sums.vectorised_element_sum, params)
     rng = np.random.default_rng(7)
     t = jax.tree_util.tree_map(lambda x: jnp.asarray(rng.standard_normal(x.shape)), cond)
     jvp = lambda f: jax.jit(jax.vmap(lambda c, tc: jax.jvp(f, c, tc)[1]))
@@ -156,12 +156,12 @@ def test_element_rule_with_parameter_tangents_and_a_dispersion(x64):
     def make(fn):
         @jax.jit
         def f(cl, incidence, v):
-            params = aero.element_params(ac.replace(tables=ac.tables.replace(cl=cl), incidence=incidence), disp)
+            params = elements.element_params(ac.replace(tables=ac.tables.replace(cl=cl), incidence=incidence), disp)
             force, moment, alphas, _ = fn(params, v, w, s, rho, f0)
             return jnp.concatenate([jnp.stack(force), jnp.stack(moment), jnp.stack(alphas)])
         return f
 
-    rule, plain = make(aero.summed_element_loads), make(aero.vectorised_element_sum)
+    rule, plain = make(element_rule.summed_element_loads), make(element_sums.vectorised_element_sum)
     primals = (ac.tables.cl, ac.incidence, v)
     rng = np.random.default_rng(3)
     t = (jnp.asarray(rng.standard_normal(ac.tables.cl.shape)), jnp.asarray(rng.standard_normal(8) * 0.01),

@@ -334,7 +334,7 @@ def lifting_line(table: TableArrays, e: int, down, up):
 def lifting_line_terms(table: TableArrays):
     """What ``lifting_line_row`` reads of a table that depends on the table alone, for any leading axes.
 
-    Computed once for all E elements (``jaxflight.core.aero.element_params``)
+    Computed once for all E elements (``jaxflight.core.elements.element_params``)
     instead of once per element inside the unrolled kernel: the same
     operations in the same order (so the same numbers), on (E,) arrays, which
     makes the step's trace (and program) smaller.
