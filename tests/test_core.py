@@ -111,6 +111,10 @@ def test_the_monte_carlo_lane_flies_the_dispersion_it_drew(x64):
     assert moved > 50.0  # it flew (about 110 m in 2 s)
     for x, y in zip(jax.tree_util.tree_leaves(a), jax.tree_util.tree_leaves(b)):
         np.testing.assert_allclose(np.asarray(x), np.asarray(y), **TOL64)
+    # and the comparison tells aircraft apart: the same lane on the nominal plane flies elsewhere
+    nominal = fly(flight.replace(dispersion=None))
+    gap = max(abs(float(u) - float(v)) for u, v in zip(nominal.position, a.position))
+    assert gap > 0.1, gap  # [m]
 
 def test_sample_dispersion_draws_the_spec_distributions():
     """``sample_dispersion``'s draws have the spec's distributions (scipy's truncated normal and uniform)."""
@@ -142,3 +146,37 @@ def test_sample_dispersion_draws_the_spec_distributions():
     assert not np.array_equal(np.asarray(d.incidence_offset[members[0]]), np.asarray(d.incidence_offset[members[1]]))
     others = [e for e in range(ac.num_elements) if e not in members]
     assert all(d.cl_scale[e] is None and d.cd_scale[e] is None and d.incidence_offset[e] is None for e in others)
+
+
+def test_element_groups_compose():
+    """Two groups over the same elements both act: scales multiply, offsets map through, incidences add.
+
+    The shipped scenario has a wing C_L / C_D group and a panel-incidence group over the same
+    panels; a lane must fly both (an earlier version let the second reset the first).
+    """
+    from jaxflight.core.dispersion import DispersionSpec, Distribution, ElementGroupSpec, sample_dispersion
+
+    ac = jf.bourg()
+    wing = ("port aileron", "starboard aileron")
+    c = lambda v: Distribution("normal", v, 0.0)  # noqa: E731 - a constant draw
+    spec = DispersionSpec(elements=(
+        ElementGroupSpec(elements=wing, cl_scale=c(1.1), cl_offset=c(0.02), incidence_deg=c(0.5), shared=True),
+        ElementGroupSpec(elements=wing, cl_scale=c(0.9), cl_offset=c(-0.01), incidence_deg=c(0.25)),
+    ))
+    d = sample_dispersion(jax.random.PRNGKey(0), spec, ac)
+    for e, name in enumerate(ac.element_names):
+        if name in wing:
+            np.testing.assert_allclose(d.cl_scale[e], 1.1 * 0.9, rtol=1e-12)
+            np.testing.assert_allclose(d.cl_offset[e], 0.9 * 0.02 - 0.01, rtol=1e-12)
+            np.testing.assert_allclose(d.incidence_offset[e], np.radians(0.75), rtol=1e-12)
+        else:
+            assert d.cl_scale[e] is None and d.incidence_offset[e] is None
+    # the default scenario's wing C_L and C_D draws survive its incidence group
+    from jaxflight import montecarlo as mc
+    from jaxflight.montecarlo.engine import LaneModel
+
+    p, _ = LaneModel(mc.default_scenario()).init(jax.random.PRNGKey(0), jnp.int32(1))
+    wing_e = [ac.element_names.index(n) for n in ("port aileron", "port flap")]
+    for field in ("cl_scale", "cd_scale"):
+        values = [float(getattr(p.dispersion, field)[e]) for e in wing_e]
+        assert values[0] == values[1] != 1.0, (field, values)  # one shared wing-wide draw, not reset to 1

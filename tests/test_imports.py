@@ -24,7 +24,7 @@ ROOT = "jaxflight"
 ROOT_USERS = {"cli", "__main__"}
 #: modules still importing ``jaxflight`` itself, owned by another branch of issue 21: the lead
 #: replaces their ``jf.`` names by subpackage imports when merging, then empties this set.
-ROOT_USERS_TO_FIX = {"jaxflight.viewer.flight"}
+ROOT_USERS_TO_FIX: set = set()
 
 
 def _module_name(path: Path) -> str:

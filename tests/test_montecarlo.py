@@ -32,7 +32,7 @@ record_interval = 0.5
 [initial]
 altitude = { dist = "uniform", low = 1.0, high = 80.0 }
 airspeed = { dist = "normal", mean = 55.0, std = 3.0, low = 45.0, high = 65.0 }
-pitch_deg = { dist = "normal", mean = -1.17, std = 6.0, low = -20.0, high = 15.0 }
+pitch_deg = { dist = "normal", mean = "trim", std = 6.0, low = -20.0, high = 15.0 }  # the level trim, computed
 flight_path_angle_deg = { dist = "normal", mean = -4.0, std = 6.0 }
 roll_deg = { dist = "normal", mean = 0.0, std = 10.0 }
 heading_deg = { dist = "uniform", low = -180.0, high = 180.0 }

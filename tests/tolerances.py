@@ -57,9 +57,6 @@ F32_SHORT_CHAIN = ROUNDOFF["float32"]["short_chain"]
 
 # --- model and data tolerances -----------------------------------------------------------------
 
-#: A per-lane ``Dispersion`` in the step against the same dispersion baked into an ``Aircraft``,
-#: 300 float32 steps under the autopilot in turbulence, relative to the largest value compared.
-DISPERSED_AGAINST_BAKED_RTOL = 1e-5
 #: Central-difference Jacobians (step ~1e-6 relative) against exact ones.
 FINITE_DIFFERENCE_RTOL, FINITE_DIFFERENCE_ATOL = 1e-5, 1e-6
 #: Numbers typed in a data file with 6 significant digits (the C172 file's CG) [m].
@@ -74,7 +71,7 @@ ACMI_POSITION_ATOL_M, ACMI_ANGLE_ATOL_DEG = 0.012, 0.0051
 FIT_PREDICTION_ATOL = 1e-7
 
 __all__ = ["ACMI_ANGLE_ATOL_DEG", "ACMI_DECIMALS", "ACMI_POSITION_ATOL_M", "CODEGEN_LOADS_RTOL",
-           "CODEGEN_ROLLOUT_RTOL", "DISPERSED_AGAINST_BAKED_RTOL",
+           "CODEGEN_ROLLOUT_RTOL",
            "F32_IDENTITY", "F32_SHORT_CHAIN", "F64_IDENTITY", "F64_JACOBIAN_MODES", "F64_REORDERED", "F64_SHORT_CHAIN",
            "FINITE_DIFFERENCE_ATOL", "FINITE_DIFFERENCE_RTOL", "FIT_PREDICTION_ATOL", "RTOL", "ROUNDOFF",
            "SIX_DIGITS_ATOL", "tol"]

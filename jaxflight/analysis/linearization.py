@@ -44,10 +44,10 @@ import jax.numpy as jnp
 import numpy as np
 
 from jaxflight.core import vecmath as m
-from jaxflight.core.pytree import pytree_dataclass, static_field
 from jaxflight.core.aircraft import Aircraft
 from jaxflight.core.atmosphere import ISA, STANDARD_GRAVITY
 from jaxflight.core.dynamics import Flat
+from jaxflight.core.pytree import pytree_dataclass, static_field
 from jaxflight.core.state import Controls, State, euler_from_quaternion, quaternion_from_euler
 
 STATE_NAMES = ("u", "v", "w", "p", "q", "r", "phi", "theta", "psi", "x", "y", "h")

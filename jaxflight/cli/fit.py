@@ -105,9 +105,9 @@ def demo_truth(aircraft, perturb: float = 0.04) -> dict:
 def make_records(args) -> int:
     import jax
 
-    from jaxflight.io.aircraft_writer import write_aircraft
     from jaxflight.identification.manoeuvres import synthetic_records
     from jaxflight.identification.records import save_records
+    from jaxflight.io.aircraft_writer import write_aircraft
 
     with jax.enable_x64(True):
         ac = aircraft_from_spec(args.aircraft)
@@ -136,8 +136,8 @@ def run(args) -> int:
     import numpy as np
 
     from jaxflight.identification.fitting import fit
-    from jaxflight.io.aircraft_writer import write_aircraft
     from jaxflight.identification.records import load_records
+    from jaxflight.io.aircraft_writer import write_aircraft
 
     records = [r for path in args.records for r in load_records(path)]
     print(f"{len(records)} records, {sum(r.num_samples for r in records)} samples; free: {args.free}")

@@ -261,8 +261,8 @@ def autopilot_rollout(aircraft, state, gains: AutopilotGains, targets: Autopilot
     Non-finite lanes are frozen and flagged ``STATUS_NONFINITE`` once per record, as in ``rollout``.
     """
     from jaxflight.core import api, stepping
-    from jaxflight.core.dynamics import unflatten_state
     from jaxflight.core.atmosphere import ISA
+    from jaxflight.core.dynamics import unflatten_state
 
     steps, record_every = int(steps), int(record_every)
     flight = stepping.Flight(aircraft=aircraft, controller=Autopilot(gains, targets),

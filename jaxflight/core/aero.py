@@ -21,7 +21,7 @@ The per-element physics is ``jaxflight.core.elements``; its sum over the
 elements, with the derivative rule, ``jaxflight.core.element_rule``.
 Thrust (``thrust_force``: the seed's constant-thrust engine and/or a
 propeller, ``propeller_thrust``) acts along body +x through the CG. Gravity
-is added in the world frame by ``jaxflight.core.stepping.loads``.
+is added in the world frame by ``jaxflight.core.api.loads``.
 
 Values and gradients are finite at zero airspeed, with the flow along an
 element's normal, and in reverse or inverted flight (double-where guards).
@@ -34,10 +34,10 @@ from jax.ad_checkpoint import checkpoint_name
 
 from jaxflight.core import vecmath as m
 from jaxflight.core.aircraft import Aircraft
+from jaxflight.core.atmosphere import SEA_LEVEL_DENSITY
 from jaxflight.core.dispersion import Dispersion
 from jaxflight.core.element_rule import summed_element_loads
 from jaxflight.core.elements import element_params
-from jaxflight.core.atmosphere import SEA_LEVEL_DENSITY
 from jaxflight.core.state import Controls
 
 #: Name of the body loads (force, moment) for ``jax.checkpoint`` policies.

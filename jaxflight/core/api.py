@@ -20,6 +20,7 @@ import numpy as np
 from jaxflight.core import checkpointing, integrators
 from jaxflight.core import vecmath as m
 from jaxflight.core.aircraft import Aircraft
+from jaxflight.core.atmosphere import ISA, STANDARD_GRAVITY
 from jaxflight.core.dispersion import Dispersion, dispersed_mass_properties
 from jaxflight.core.dynamics import derivative, flatten_state, unflatten_state
 from jaxflight.core.state import Controls, State
@@ -39,7 +40,6 @@ from jaxflight.core.stepping import (
     start,
     status_of,
 )
-from jaxflight.core.atmosphere import ISA, STANDARD_GRAVITY
 
 ControlsLike = Controls | Callable[[jax.Array, State], Controls]
 WindLike = jax.Array | Callable[[jax.Array, State], jax.Array] | None

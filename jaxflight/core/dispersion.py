@@ -336,6 +336,15 @@ def group_members(group: ElementGroupSpec, element_names) -> list:
     return [names.index(n) for n in group.elements]
 
 
+def _compose(old, new, op, neutral_value):
+    """``op(old, new)`` of two draws, skipping neutral constants (``old`` None: not set yet)."""
+    if old is None or (isinstance(old, float) and old == neutral_value):
+        return new
+    if isinstance(new, float) and new == neutral_value:
+        return old
+    return op(old, new)
+
+
 def sample_dispersion(key, spec: DispersionSpec, aircraft: Aircraft, prefix: str = "dispersions") -> Dispersion:
     """One lane's ``Dispersion`` drawn from ``spec`` with the lane's key ``key`` (pure; vmap over keys).
 
@@ -346,11 +355,12 @@ def sample_dispersion(key, spec: DispersionSpec, aircraft: Aircraft, prefix: str
     (1 for a scale, 0 for an offset) are None (not dispersed). Incidences are returned in
     radians. The Monte Carlo lane (``prefix`` "dispersions") and the environments use it.
 
-    Groups are applied in order, and a group sets all five fields of each of its elements,
-    its unset ones to their neutral constants: a later group holding the same elements
-    replaces an earlier group's draws. (The shipped default scenario has this: its second
-    group, the panel incidences, resets the first group's wing C_L / C_D draws to 1: a known
-    issue, kept until the default scenario's results are deliberately changed.)
+    Groups compose, in order: an element in several groups gets every group's draws, its
+    table mapped C -> scale * C + offset by each group in turn (so scale = s1 s2 and
+    offset = s2 o1 + o2 for two groups) and its incidence offsets summed. A group's unset
+    fields are neutral constants and change nothing (until 2026-12-18 a later group reset an
+    earlier one's draws to neutral: the shipped scenario's panel-incidence group cancelled
+    its wing C_L / C_D dispersion).
     """
     spec = DispersionSpec.of(spec)
     values = {f: draw(getattr(spec, f), key, f"{prefix}.{f}") for f in SPEC_FIELDS}
@@ -366,10 +376,18 @@ def sample_dispersion(key, spec: DispersionSpec, aircraft: Aircraft, prefix: str
     entries = {f: [None] * num for f, _ in GROUP_FIELDS}
     for gi, group in enumerate(spec.elements):
         members = group_members(group, aircraft.element_names)
-        for f, _ in GROUP_FIELDS:
-            for e in members:
-                stream = f"{prefix}.elements[{gi}].{f}" + ("" if group.shared else f"[{e}]")
-                entries[f][e] = draw(getattr(group, f), key, stream)
+        for e in members:
+            new = {f: draw(getattr(group, f), key, f"{prefix}.elements[{gi}].{f}" + ("" if group.shared else f"[{e}]"))
+                   for f, _ in GROUP_FIELDS}
+            for coefficient in ("cl", "cd"):
+                scale, offset = new[f"{coefficient}_scale"], new[f"{coefficient}_offset"]
+                old_scale, old_offset = entries[f"{coefficient}_scale"][e], entries[f"{coefficient}_offset"][e]
+                entries[f"{coefficient}_scale"][e] = _compose(old_scale, scale, lambda a, b: a * b, 1.0)
+                # the earlier offset is scaled by this group's scale: C -> s2 (s1 C + o1) + o2
+                scaled = old_offset if old_offset is None or neutral(scale, 1.0) else old_offset * scale
+                entries[f"{coefficient}_offset"][e] = _compose(scaled, offset, lambda a, b: a + b, 0.0)
+            entries["incidence_deg"][e] = _compose(entries["incidence_deg"][e], new["incidence_deg"],
+                                                   lambda a, b: a + b, 0.0)
     for f, name in GROUP_FIELDS:
         scale = math.pi / 180.0 if f == "incidence_deg" else 1.0
         row = tuple(None if v is None else (v * scale if not isinstance(v, float) else float(v) * scale)

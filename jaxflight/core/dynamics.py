@@ -19,8 +19,8 @@ import jax.numpy as jnp
 from jaxflight.core import vecmath as m
 from jaxflight.core.aero import body_loads
 from jaxflight.core.aircraft import Aircraft
-from jaxflight.core.dispersion import Dispersion, mass_and_inertia_scale
 from jaxflight.core.atmosphere import STANDARD_GRAVITY
+from jaxflight.core.dispersion import Dispersion, mass_and_inertia_scale
 from jaxflight.core.state import Controls, State
 
 

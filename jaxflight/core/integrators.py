@@ -12,8 +12,8 @@ import jax
 import jax.numpy as jnp
 
 from jaxflight.core.checkpointing import remat_step
-from jaxflight.core.vecmath import materialize, rsqrt
 from jaxflight.core.dynamics import Flat, kinematic_rates
+from jaxflight.core.vecmath import materialize, rsqrt
 
 INTEGRATORS = ("euler", "semi_implicit", "rk4")
 

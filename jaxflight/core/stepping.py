@@ -32,12 +32,12 @@ import jax.numpy as jnp
 from jaxflight.core import checkpointing, integrators
 from jaxflight.core import vecmath as m
 from jaxflight.core.aircraft import Aircraft
+from jaxflight.core.atmosphere import ISA, STANDARD_GRAVITY
 from jaxflight.core.dispersion import Dispersion
 from jaxflight.core.dynamics import Diagnostics, Flat, derivative, flatten_state, unflatten_state
 from jaxflight.core.protocols import Controller, Environment, Monitor
 from jaxflight.core.pytree import pytree_dataclass, static_field
 from jaxflight.core.state import STATUS_INVALID_DT, STATUS_NONFINITE, STATUS_NONFINITE_INPUT, Controls, State
-from jaxflight.core.atmosphere import ISA, STANDARD_GRAVITY
 
 CALM = (0.0, 0.0, 0.0)
 
@@ -381,19 +381,6 @@ def fly(flight: Flight, carry: Carry, steps: int, *, record_every: int = 1, reco
 
 
 #: Names of the eager API that moved to ``jaxflight.core.api`` (still readable here, lazily).
-_API_NAMES = ("Loads", "controller_for", "environment_for", "loads", "rollout", "step", "validate_inputs")
-
-
-def __getattr__(name):
-    # ``from jaxflight.core.stepping import rollout`` keeps working for callers not yet moved to
-    # ``jaxflight.core.api`` (a lazy import: the layer itself never imports the API above it).
-    if name in _API_NAMES:
-        from jaxflight.core import api
-
-        return getattr(api, name)
-    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
-
-
 __all__ = [
     "CALM", "Carry", "ConstantControls", "Flight", "FunctionAir", "FunctionControls", "ScheduledAir",
     "ScheduledControls", "SteadyAir", "StepOutput", "advance", "all_finite", "fly", "fly_record", "fly_steps",

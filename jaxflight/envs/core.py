@@ -64,17 +64,17 @@ from brax.envs.base import State as EnvState
 
 from jaxflight.analysis.trim_cache import level_trim
 from jaxflight.control.autopilot import AutopilotTargets, flight_angles
-from jaxflight.core import integrators, stepping
+from jaxflight.core import integrators, status, stepping
 from jaxflight.core import vecmath as m
 from jaxflight.core.aircraft import Aircraft
+from jaxflight.core.atmosphere import ISA
+from jaxflight.core.dispersion import DispersionSpec
 from jaxflight.core.dynamics import flatten_state, unflatten_state
 from jaxflight.core.pytree import pytree_dataclass
 from jaxflight.core.state import Controls, State, initial_state
-from jaxflight.envs.randomization import DispersionSampler, default_dispersions
 from jaxflight.environment import wind as wind_mod
-from jaxflight.core.atmosphere import ISA
+from jaxflight.envs.randomization import DispersionSampler, default_dispersions
 from jaxflight.io.aircraft_file import bourg
-from jaxflight.montecarlo.scenario import Dispersions
 
 _DEG = math.pi / 180.0
 #: Authority of each action component (throttle, aileron, elevator, rudder) about the trim.
@@ -83,8 +83,9 @@ ACTION_SIZE = 4
 #: Size of ``attitude_observation``.
 ATTITUDE_OBS = 8
 #: Why an episode ends, every environment (module doc; ``state.metrics`` keys, in this order); a task
-#: may add its own after them (``WaypointFollow``: "finished"). The codes' messages: ``core.status.TERMINATIONS``.
-TERMINATIONS = ("ground", "stall_spin", "out_of_box", "nonfinite")
+#: may add its own after them (``WaypointFollow``: "finished"). The codes, values and messages:
+#: ``core.status.TERMINATIONS``.
+TERMINATIONS = tuple(c.name for c in status.TERMINATIONS if c.name != "finished")
 
 
 @pytree_dataclass
@@ -177,8 +178,9 @@ class FlightEnv(Env):
 
     Args:
       aircraft: nominal ``Aircraft`` (default ``jaxflight.bourg()``).
-      dispersions: ``jaxflight.montecarlo.Dispersions`` drawn per lane at reset
-        (default ``randomization.default_dispersions()``; ``Dispersions()`` for none).
+      dispersions: a ``jaxflight.core.dispersion.DispersionSpec`` (or a Monte Carlo scenario's
+        ``Dispersions``) drawn per lane at reset (default ``randomization.default_dispersions()``;
+        ``DispersionSpec()`` for none).
       dt: simulator step [s]; substeps: simulator steps per action.
       integrator: "euler", "semi_implicit" or "rk4".
       turbulence: Dryden severity "light", "moderate", "severe", or None (off).
@@ -189,7 +191,7 @@ class FlightEnv(Env):
       trim_airspeed, trim_altitude: the level trim the actions are offsets from [m/s], [m].
     """
 
-    def __init__(self, *, aircraft: Aircraft | None = None, dispersions: Dispersions | None = None,
+    def __init__(self, *, aircraft: Aircraft | None = None, dispersions: DispersionSpec | None = None,
                  dt: float = 0.02, substeps: int = 5, integrator: str = "semi_implicit",
                  turbulence: str | None = "light", turbulence_scale: float = 1.0, wind_speed_max: float = 5.0,
                  ground_altitude: float = 0.0, ceiling: float = 4000.0, box_half_width: float = 5000.0,
@@ -313,7 +315,7 @@ class FlightEnv(Env):
         y0 = flatten_state(ps.flight)
         carry = stepping.Carry(y0, ps.flight.status, (), ps.turbulence if self.turbulence is not None else (), ())
         keep = lambda c, out: (out.diagnostics.stall, m.stack(out.wind))
-        new, (stall, air) = _fly_record(flight, carry, info["sim_step"], self.substeps, keep=keep)
+        new, (stall, air) = stepping.fly_record(flight, carry, info["sim_step"], self.substeps, keep=keep)
         stall, air = stall[-1], air[-1]
         cdt = self.control_dt
         ps = ps.replace(flight=unflatten_state(new.y, new.status),
@@ -383,13 +385,6 @@ class FlightEnv(Env):
     def autopilot_targets(self, state: EnvState) -> AutopilotTargets:
         """What the PID autopilot should hold now (altitude [m], airspeed [m/s], heading [rad])."""
         raise NotImplementedError
-
-
-# fly_record: the core's ``stepping.fly_record(flight, carry, k0, n)`` once it has one (issue 21)
-def _fly_record(flight: stepping.Flight, carry: stepping.Carry, k0, n: int, *, keep=None):
-    """``n`` steps from global step ``k0`` (``stepping.fly_steps``), then the guard once: (carry, kept)."""
-    new, kept = stepping.fly_steps(flight, carry, k0, n, keep=keep)
-    return stepping.guard_carry(flight, carry, new, k0), kept
 
 
 def any_flag(flags):

@@ -46,8 +46,8 @@ import math
 import jax
 import jax.numpy as jnp
 
-from jaxflight.core import vecmath as m
 from jaxflight.control.autopilot import AutopilotTargets, flight_angles, wrap_angle
+from jaxflight.core import vecmath as m
 from jaxflight.envs.core import TERMINATIONS, FlightEnv, air_data, control_penalty, quat4
 
 _DEG = math.pi / 180.0

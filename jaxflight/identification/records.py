@@ -392,7 +392,7 @@ def measure(aircraft, state, controls, channels: Iterable[str], *, atmosphere=No
     """
     import jax.numpy as jnp
 
-    from jaxflight.core.stepping import loads
+    from jaxflight.core.api import loads
     from jaxflight.core.state import euler_from_quaternion
     from jaxflight.core.vecmath import quat_rotate_inverse, unstack
 
@@ -428,7 +428,7 @@ def _simulate_outputs_impl(aircraft, state, u, dt_sub, atmosphere, wind, *, subs
     import jax
     import jax.numpy as jnp
 
-    from jaxflight.core.stepping import rollout
+    from jaxflight.core.api import rollout
     from jaxflight.core.state import Controls
 
     n = u.shape[0]

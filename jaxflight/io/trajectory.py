@@ -11,7 +11,7 @@ from pathlib import Path
 import jax
 import numpy as np
 
-from jaxflight.core.stepping import loads
+from jaxflight.core.api import loads
 from jaxflight.core.state import euler_from_quaternion
 
 #: Column -> unit, in the order written to CSV.

@@ -42,6 +42,7 @@ from jax.sharding import PartitionSpec as P
 from jaxflight.control.autopilot import Autopilot, AutopilotTargets, flight_angles
 from jaxflight.core import integrators, status, stepping
 from jaxflight.core import vecmath as m
+from jaxflight.core.atmosphere import ISA
 from jaxflight.core.dispersion import (
     Dispersion,
     DispersionSpec,
@@ -56,7 +57,6 @@ from jaxflight.core.pytree import pytree_dataclass, static_field
 from jaxflight.core.state import STATUS_BITS, Controls, initial_state
 from jaxflight.core.tables import piecewise_linear
 from jaxflight.environment import wind as wind_mod
-from jaxflight.core.atmosphere import ISA
 from jaxflight.environment.wind import WindField
 from jaxflight.montecarlo.scenario import CONTROL_NAMES, EVENT_NAMES, Dist, Scenario, resolve_trim
 

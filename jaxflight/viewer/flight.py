@@ -107,7 +107,10 @@ class FlightSimulator:
         import jax
         import jax.numpy as jnp
 
-        import jaxflight as jf
+        from jaxflight.analysis.trimming import trim as solve_trim
+        from jaxflight.core import api, status
+        from jaxflight.core.atmosphere import ISA
+        from jaxflight.core.state import Controls, State
 
         if integrator not in INTEGRATORS:
             raise ValueError(f"--integrator must be one of {', '.join(INTEGRATORS)}, got {integrator!r}")
@@ -120,8 +123,8 @@ class FlightSimulator:
         self.dt = float(dt)
         self.integrator = integrator
         self.trim_airspeed, self.trim_altitude = float(airspeed), float(altitude)
-        trim = jf.trim(aircraft, airspeed=self.trim_airspeed, altitude=self.trim_altitude)
-        if int(trim.status) != jf.TRIM_CONVERGED:
+        trim = solve_trim(aircraft, airspeed=self.trim_airspeed, altitude=self.trim_altitude)
+        if int(trim.status) != status.TRIM_STATUS.converged.value:
             raise ValueError(f"no trim for {aircraft.name} at {airspeed:g} m/s and {altitude:g} m "
                              f"({trim.describe()}); choose another --airspeed or --altitude")
         self.trim_state = jax.tree_util.tree_map(np.asarray, trim.state)
@@ -130,7 +133,7 @@ class FlightSimulator:
         watch = np.asarray(aircraft.stall_check) > 0.5
         self._watch = watch if watch.any() else np.ones_like(watch)
         self._mass = float(aircraft.mass)
-        isa = jf.ISA()
+        isa = ISA()
         self._rho0 = float(isa.density(0.0))
 
         def advance(state, controls, n):
@@ -140,18 +143,18 @@ class FlightSimulator:
 
             def body(carry):
                 i, s = carry
-                return i + 1, jf.step(aircraft, s, controls, self.dt, integrator=integrator)
+                return i + 1, api.step(aircraft, s, controls, self.dt, integrator=integrator)
 
             return jax.lax.while_loop(cond, body, (jnp.zeros((), jnp.int32), state))
 
         def telemetry(state, controls):
-            out = jf.loads(aircraft, state, controls)
+            out = api.loads(aircraft, state, controls)
             return {"airspeed": out.airspeed, "alpha_deg": out.alpha_deg, "stall": out.stall,
                     "force_body": out.force_body, "density": out.density}
 
         self._advance = jax.jit(advance)
         self._telemetry = jax.jit(telemetry)
-        self._jf = jf
+        self._State, self._Controls = State, Controls
         self.time_scale = 1.0
         self.paused = False
         self.flight_time = 0.0  # simulated seconds since the server started (ACMI clock)
@@ -164,7 +167,7 @@ class FlightSimulator:
 
     def reset(self) -> None:
         """Back to the trim point (state and controls), time 0, not crashed."""
-        self._state = self._jf.State(*(np.array(x) for x in (self.trim_state.position, self.trim_state.velocity,
+        self._state = self._State(*(np.array(x) for x in (self.trim_state.position, self.trim_state.velocity,
                                                              self.trim_state.quaternion,
                                                              self.trim_state.angular_velocity)),
                                      np.zeros((), np.int32))
@@ -209,7 +212,7 @@ class FlightSimulator:
         return bool(int(self._state.status) != 0)
 
     def _controls_obj(self):
-        return self._jf.Controls(**{k: np.float32(v) for k, v in self.controls.items()})
+        return self._Controls(**{k: np.float32(v) for k, v in self.controls.items()})
 
     def advance(self, wall_dt: float) -> int:
         """Advance by ``wall_dt`` wall-clock seconds times the time scale, in whole steps; returns steps taken."""

@@ -194,7 +194,9 @@ class ElementDispersion:
     applied to every breakpoint and deflection state of the element's table
     (the flat-plate model beyond the table is not changed); incidence_deg:
     added to the element's incidence [deg]; shared: one draw for the whole
-    group (e.g. a wing-wide C_L error) instead of one per element.
+    group (e.g. a wing-wide C_L error) instead of one per element. An element
+    in several groups gets all of their draws, composed in order
+    (``jaxflight.core.dispersion.sample_dispersion``).
     """
 
     elements: tuple = ("all",)
