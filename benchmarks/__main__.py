@@ -10,9 +10,9 @@ import sys
 
 
 def _cpu_flags() -> None:
-    from jaxflight.cli import configure_cpu
+    from jaxflight.core.compilation import configure_xla
 
-    configure_cpu(host_devices=os.cpu_count() or 1)
+    configure_xla(host_devices=os.cpu_count() or 1)
 
 
 def main(argv=None) -> int:

@@ -169,9 +169,9 @@ def main(argv=None) -> int:
                     help=f"comma-separated parts besides bare and bare_lane (default all: {','.join(PARTS)})")
     ap.add_argument("--out", default=str(ROOT / "benchmarks" / "results" / "core_overhead.json"))
     args = ap.parse_args(argv)
-    from jaxflight.cli import configure_cpu
+    from jaxflight.core.compilation import configure_xla
 
-    configure_cpu(host_devices=2)
+    configure_xla(host_devices=2)
     from benchmarks import gate, timing
 
     n = args.n or (4096 if args.quick else 16384)

@@ -113,9 +113,9 @@ def main(argv=None) -> int:
     ap.add_argument("--parts", default=",".join(PARTS), help=f"comma-separated subset of {','.join(PARTS)}")
     ap.add_argument("--out", default=str(ROOT / "benchmarks" / "results" / "env_step.json"))
     args = ap.parse_args(argv)
-    from jaxflight.cli import configure_cpu
+    from jaxflight.core.compilation import configure_xla
 
-    configure_cpu()
+    configure_xla()
     from benchmarks import gate, timing
 
     parts = tuple(p for p in args.parts.split(",") if p)

@@ -6,7 +6,7 @@
 What a user waits for before the first result: ``jax.jit(f).trace(states)``, ``.lower()``,
 ``.compile()`` and the first call of the compiled program, timed apart (``perf_counter``), for
 ``f = vmap(lambda s: jf.rollout(jf.bourg(), s, controls, 0.01, steps, integrator=...))``, float32,
-the batch sharded over the host devices (``configure_cpu``, as ``python -m benchmarks``). Each
+the batch sharded over the host devices (``configure_xla``, as ``python -m benchmarks``). Each
 integrator is compiled in a process of its own (``--worker``), so that no cache of an earlier
 trace or compile (JAX's in-memory caches of jitted sub-functions) shortens the next; JAX's
 persistent compilation cache is off. The run time after compiling (best of 3 calls) is reported
@@ -30,9 +30,9 @@ sys.path.insert(0, str(ROOT))
 
 def worker(integrator: str, n: int, steps: int) -> dict:
     """Trace / lower / compile / first-run seconds of one integrator's case (run in a fresh process)."""
-    from jaxflight.cli import configure_cpu
+    from jaxflight.core.compilation import configure_xla
 
-    configure_cpu(host_devices=2)
+    configure_xla(host_devices=2)
     import jax
     import jax.numpy as jnp
     import numpy as np

@@ -151,9 +151,9 @@ if __name__ == "__main__":
     import sys
 
     sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
-    from jaxflight.cli import configure_cpu
+    from jaxflight.core.compilation import configure_xla
 
-    configure_cpu(host_devices=os.cpu_count() or 1)
+    configure_xla(host_devices=os.cpu_count() or 1)
     from benchmarks import gradient_throughput
 
     raise SystemExit(gradient_throughput.main())

@@ -34,9 +34,9 @@ from pathlib import Path
 
 def _setup_devices(count: int | None) -> None:
     sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
-    from jaxflight.cli import configure_cpu
+    from jaxflight.core.compilation import configure_xla
 
-    configure_cpu(host_devices=count or os.cpu_count() or 1)
+    configure_xla(host_devices=count or os.cpu_count() or 1)
 
 
 def main(argv=None) -> int:

@@ -4,7 +4,7 @@
     python benchmarks/perlane_step.py --hlo DIR       # also write both compiled programs' HLO text to DIR
 
 Both sides are ``jit(vmap(rollout))`` of one ``jf.bourg()``, float32, explicit Euler, dt = 0.01 s,
-``--steps`` steps per call, the batch sharded over the host devices (``configure_cpu``, as
+``--steps`` steps per call, the batch sharded over the host devices (``configure_xla``, as
 ``python -m benchmarks`` sets the flags):
 
 * ``shared``: the controls are Python constants closed over (what the gate's step times: XLA
@@ -100,9 +100,9 @@ def main(argv=None) -> int:
     ap.add_argument("--hlo", help="write shared.hlo.txt and per_lane.hlo.txt here")
     ap.add_argument("--out", default=str(ROOT / "benchmarks" / "results" / "perlane_step.json"))
     args = ap.parse_args(argv)
-    from jaxflight.cli import configure_cpu
+    from jaxflight.core.compilation import configure_xla
 
-    configure_cpu(host_devices=2)
+    configure_xla(host_devices=2)
     from benchmarks import gate, timing
 
     calls, compile_s, compiled = build(args.n, args.steps, args.integrator)

@@ -43,7 +43,7 @@ from jaxflight.core.aero import body_loads, propeller_thrust, thrust_force
 from jaxflight.core.aircraft import CONTROL_AXES, Aircraft, mass_properties
 from jaxflight.core.api import Loads, loads, rollout, step
 from jaxflight.core.atmosphere import ISA, ConstantAtmosphere
-from jaxflight.core.compilation import use_classic_cpu_emitters
+from jaxflight.core.compilation import configure_xla
 from jaxflight.core.dispersion import Dispersion, apply_dispersion
 from jaxflight.core.state import (
     STATUS_INVALID_DT,
@@ -72,6 +72,7 @@ except PackageNotFoundError:  # a source tree that was never installed
     __version__ = "0+unknown"
 
 __all__ = [
+    "configure_xla",
     # core model
     "Aircraft", "CONTROL_AXES", "CoefficientTable", "Controls", "Dispersion", "Flight", "Loads", "State", "advance",
     "apply_dispersion", "body_loads", "fly",
@@ -92,5 +93,4 @@ __all__ = [
     # Monte Carlo
     "montecarlo",
     # XLA:CPU compile-time setting for notebooks and scripts (call before any computation)
-    "use_classic_cpu_emitters",
 ]

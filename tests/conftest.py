@@ -7,13 +7,13 @@
 # with XLA's defaults. Set before any computation (XLA reads XLA_FLAGS when a backend starts).
 import os
 
-from jaxflight.core.compilation import use_classic_cpu_emitters
+from jaxflight.core.compilation import CLASSIC_EMITTERS_FLAG, configure_xla
 
 # The tests (and the commands they start) do not write the user's compilation cache, which the
 # jaxflight command keeps by default (jaxflight.cli.configure_compile_cache); test_cli checks it.
 os.environ.setdefault("JAXFLIGHT_COMPILE_CACHE", "0")
 
-CLASSIC_EMITTERS = use_classic_cpu_emitters()
+CLASSIC_EMITTERS = CLASSIC_EMITTERS_FLAG.lstrip("-") in configure_xla(vector_width=None, classic_emitters=True)
 
 import jax  # noqa: E402
 import pytest  # noqa: E402

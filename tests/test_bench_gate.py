@@ -146,6 +146,9 @@ def test_readme_block_is_generated_from_the_committed_results():
     block = report.readme_block(doc, rel(path), rel(png))
     assert block in (REPO / "README.md").read_text(), \
         f"README's benchmark block is stale: run python -m benchmarks report {rel(path)} --readme"
+    full = report.docs_block(doc, rel(path), rel(png))
+    assert full in (REPO / "docs" / "performance.md").read_text(), \
+        f"docs/performance.md's benchmark block is stale: run python -m benchmarks report {rel(path)} --readme"
 
 
 def test_report_tables_from_a_synthetic_result(tmp_path):

@@ -224,9 +224,12 @@ def test_termination_names_are_the_status_vocabulary(name):
     from jaxflight.core import status
 
     env = brax_envs.get_environment(name)
-    shared = tuple(c.name for c in status.TERMINATIONS)
-    assert E.TERMINATIONS == shared
-    assert env.terminations[:len(shared)] == shared
+    names = tuple(c.name for c in status.TERMINATIONS)
+    # every environment's names come first, in the family's order; a task adds its own codes
+    assert E.TERMINATIONS == tuple(n for n in names if n in E.TERMINATIONS)
+    assert env.terminations[:len(E.TERMINATIONS)] == E.TERMINATIONS
+    assert set(env.terminations) <= set(names)
+    assert set(names) == set(E.TERMINATIONS) | {"finished"}  # the waypoint task's own code
     state = jax.jit(env.step)(jax.jit(env.reset)(jax.random.PRNGKey(0)), jnp.zeros(4))
     assert set(env.terminations) <= set(state.metrics) and set(env.METRICS) | {"reward"} == set(state.metrics)
 

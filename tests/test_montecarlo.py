@@ -2,6 +2,7 @@
 SIGKILL + resume, streamed statistics against the per-lane values, events, the CLI."""
 
 import json
+import math
 import os
 import signal
 import subprocess
@@ -15,10 +16,16 @@ import numpy as np
 import pytest
 
 from conftest import CLASSIC_EMITTERS
+import jaxflight as jf
 from jaxflight import montecarlo as mc
+from jaxflight.analysis.trim_cache import level_trim
 from jaxflight.montecarlo.stats import Moments, histogram_quantiles, wilson_interval
 
 ROOT = Path(__file__).resolve().parent.parent
+
+# The level-trim pitch [deg] of the scenario's plane at its mean airspeed and altitude (computed,
+# never typed: it moves whenever the plane does).
+TRIM_PITCH_DEG = math.degrees(level_trim(jf.bourg(), 55.0, 40.5).pitch)
 
 # A short, low scenario: every feature on (dispersions, autopilot, wind, gust, low-altitude
 # Dryden turbulence), and low, nose-down starts so that some lanes hit the ground within 2 s.
@@ -32,7 +39,7 @@ record_interval = 0.5
 [initial]
 altitude = { dist = "uniform", low = 1.0, high = 80.0 }
 airspeed = { dist = "normal", mean = 55.0, std = 3.0, low = 45.0, high = 65.0 }
-pitch_deg = { dist = "normal", mean = "trim", std = 6.0, low = -20.0, high = 15.0 }  # the level trim, computed
+pitch_deg = { dist = "normal", mean = TRIM_PITCH, std = 6.0, low = -20.0, high = 15.0 }
 flight_path_angle_deg = { dist = "normal", mean = -4.0, std = 6.0 }
 roll_deg = { dist = "normal", mean = 0.0, std = 10.0 }
 heading_deg = { dist = "uniform", low = -180.0, high = 180.0 }
@@ -63,7 +70,7 @@ bins = 128
 sample_lanes = 8
 [outputs.ranges]
 altitude = [0.0, 200.0]
-"""
+""".replace("TRIM_PITCH", f"{TRIM_PITCH_DEG:.6f}")
 N = 300
 SEED = 11
 

@@ -26,21 +26,6 @@ SUBCOMMANDS = {
 }
 
 
-def configure_cpu(host_devices: int | None = None) -> None:
-    """XLA:CPU flags measured to help this simulator (see README), each only where XLA_FLAGS names none.
-
-    512-bit vectors (AVX-512 machines; harmless elsewhere) and, when ``host_devices`` is given,
-    the CPU split into that many XLA host devices (what ``jax.sharding`` spreads a batch over).
-    XLA reads the flags when JAX first starts a backend, so call this before any computation.
-    """
-    flags = os.environ.get("XLA_FLAGS", "")
-    if "xla_cpu_prefer_vector_width" not in flags:
-        flags += " --xla_cpu_prefer_vector_width=512"
-    if host_devices is not None and "xla_force_host_platform_device_count" not in flags:
-        flags += f" --xla_force_host_platform_device_count={max(int(host_devices), 1)}"
-    os.environ["XLA_FLAGS"] = flags.strip()
-
-
 #: Environment variable that turns the persistent compilation cache off ("0", "off", "false", "no") or
 #: names its folder (any other non-empty value).
 COMPILE_CACHE_ENV = "JAXFLIGHT_COMPILE_CACHE"
@@ -129,7 +114,9 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
-    configure_cpu()
+    from jaxflight.core.compilation import configure_xla
+
+    configure_xla()
     parser = build_parser()
     args = parser.parse_args(argv)
     if not getattr(args, "func", None):

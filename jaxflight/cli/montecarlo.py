@@ -20,7 +20,7 @@ import sys
 import time
 from pathlib import Path
 
-from jaxflight.cli import configure_cpu
+from jaxflight.core.compilation import configure_xla
 
 DEFAULT_N = 2048
 
@@ -54,7 +54,7 @@ def register(subparsers) -> None:
 
 def _configure_devices(requested: int | None) -> None:
     """Split a CPU into host devices, one per core by default (before JAX starts its backends)."""
-    configure_cpu(host_devices=requested if requested is not None else (os.cpu_count() or 1))
+    configure_xla(host_devices=requested if requested is not None else (os.cpu_count() or 1))
 
 
 def main(args: argparse.Namespace) -> int:

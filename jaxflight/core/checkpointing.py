@@ -41,7 +41,7 @@ write and read back than the step costs to recompute (measured in
 docs/gradients.md), so per-step recomputation is both the smaller and the
 faster choice. Saving the body loads keeps the backward pass from running
 the element loads' unrolled forward kernel a second time (the derivative
-rule of ``jaxflight.core.aero.summed_element_loads`` computes its own).
+rule of ``jaxflight.core.element_rule.summed_element_loads`` computes its own).
 """
 
 from __future__ import annotations

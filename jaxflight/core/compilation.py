@@ -35,19 +35,33 @@ def xla_has_classic_emitters() -> bool:
     return (major, minor) < (0, 11)
 
 
-def use_classic_cpu_emitters() -> bool:
-    """Compile everything in this process with XLA:CPU's classic loop emitters, where XLA has them.
+def configure_xla(*, vector_width: int | None = 512, host_devices: int | None = None,
+                  classic_emitters: bool = False) -> str:
+    """Set this process's XLA:CPU flags, each only where ``XLA_FLAGS`` names none of its kind.
 
-    Large gradient and solver programs compile 2-3x faster with them on JAX 0.10 (see the
-    module docstring). Adds ``CLASSIC_EMITTERS_FLAG`` to ``XLA_FLAGS`` unless XLA_FLAGS already
-    says something about the emitters; XLA reads the flags when JAX starts its first backend,
-    so call this before any computation (importing jax or jaxflight is fine). Returns whether
-    the classic emitters are in force.
+    The one place jaxflight's XLA settings are made (the CLI, the benchmarks, the test suite
+    and the notebooks call it). XLA reads ``XLA_FLAGS`` when JAX starts its first backend, so
+    call it before any computation (importing jax or jaxflight is fine).
+
+    Args:
+      vector_width: ``--xla_cpu_prefer_vector_width`` [bits]: 512 measured about 1.35x on
+        AVX-512 machines and harmless elsewhere; None leaves XLA's default.
+      host_devices: split the CPU into this many XLA host devices (what ``jax.sharding``
+        spreads a batch over; one per core measured 1.6x on the 2-core Xeon); None: one.
+      classic_emitters: compile with XLA:CPU's classic loop emitters where this XLA has them
+        (JAX < 0.11): large gradient and solver programs compile 2-3x faster on JAX 0.10.
+    Returns:
+      the resulting ``XLA_FLAGS``.
     """
     flags = os.environ.get("XLA_FLAGS", "")
-    if _EMITTER_OPTION not in flags and xla_has_classic_emitters():
-        os.environ["XLA_FLAGS"] = f"{flags} {CLASSIC_EMITTERS_FLAG}".strip()
-    return CLASSIC_EMITTERS_FLAG.lstrip("-") in os.environ.get("XLA_FLAGS", "")
+    if vector_width is not None and "xla_cpu_prefer_vector_width" not in flags:
+        flags += f" --xla_cpu_prefer_vector_width={int(vector_width)}"
+    if host_devices is not None and "xla_force_host_platform_device_count" not in flags:
+        flags += f" --xla_force_host_platform_device_count={max(int(host_devices), 1)}"
+    if classic_emitters and _EMITTER_OPTION not in flags and xla_has_classic_emitters():
+        flags += f" {CLASSIC_EMITTERS_FLAG}"
+    os.environ["XLA_FLAGS"] = flags.strip()
+    return os.environ["XLA_FLAGS"]
 
 
 def compiler_options():
