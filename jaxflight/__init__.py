@@ -44,7 +44,7 @@ from jaxflight.core.aircraft import CONTROL_AXES, Aircraft, mass_properties
 from jaxflight.core.api import Loads, loads, rollout, step
 from jaxflight.core.atmosphere import ISA, ConstantAtmosphere
 from jaxflight.core.compilation import configure_xla
-from jaxflight.core.dispersion import Dispersion, apply_dispersion
+from jaxflight.core.dispersion import Dispersion, DispersionSpec, apply_dispersion, sample_dispersion
 from jaxflight.core.state import (
     STATUS_INVALID_DT,
     STATUS_NAMES,
