@@ -75,7 +75,7 @@ __all__ = [
     "configure_xla",
     # core model
     "Aircraft", "CONTROL_AXES", "CoefficientTable", "Controls", "Dispersion", "Flight", "Loads", "State", "advance",
-    "apply_dispersion", "body_loads", "fly",
+    "DispersionSpec", "apply_dispersion", "body_loads", "fly", "sample_dispersion",
     "euler_from_quaternion", "initial_state", "loads", "mass_properties", "piecewise_linear",
     "propeller_thrust", "quaternion_from_euler", "rollout", "step", "thrust_force",
     "STATUS_INVALID_DT", "STATUS_NAMES", "STATUS_NONFINITE", "STATUS_NONFINITE_INPUT", "STATUS_OK", "status",
