@@ -1,22 +1,8 @@
 """Aerodynamic and propulsive loads of an element-based aircraft (the seed's method).
 
-Per element e, in the body frame:
-  1. local air velocity  v_e = v_air + omega x r_e  (r_e from the CG);
-  2. normal n_e and chord c_e from incidence and dihedral, rotated by the
-     controls that turn the element (the seed's fin);
-  3. angle of attack  alpha_e = atan2(-v_e . n_e, v_e . c_e), the angle of the
-     flow in the element's (chord, normal) plane, in (-180, 180] deg. With no
-     spanwise flow this is the seed's asin(d . n) (d = -v/|v|, the drag
-     direction); unlike it, it tells forward from reverse flow. The seed's
-     own angle, asin(d . n) in [-90, 90] deg, is ``Aircraft.angle_of_attack
-     = "seed"`` (``jf.bourg("seed")``); it differs as soon as the flow has a
-     spanwise component (sideslip on a wing, angle of attack on the fin);
-  4. C_L, C_D from the element's table at alpha_e and its flap deflection
-     (finite-wing coefficients for elements with an aspect ratio:
-     ``jaxflight.core.tables``);
-  5. drag along d, lift along the component of n_e normal to d (the seed's
-     (d x n) x d), both scaled by q S = 0.5 rho |v_e|^2 S;
-  6. moment r_e x F_e about the CG.
+The body loads are the sum over the elements of each element's force and moment
+(local flow, angle of attack, table coefficients, lift and drag: the six steps in
+``jaxflight.core.elements``), plus thrust.
 The per-element physics is ``jaxflight.core.elements``; its sum over the
 elements, with the derivative rule, ``jaxflight.core.element_rule``.
 Thrust (``thrust_force``: the seed's constant-thrust engine and/or a
