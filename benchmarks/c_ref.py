@@ -274,6 +274,9 @@ def montecarlo_lane_inputs(model, key, lanes: int) -> dict:
 
     if not model.autopilot or model.integrator != "euler" or not model.instrument:
         raise ValueError("the C Monte Carlo lane flies the autopilot, explicit Euler and the event monitor only")
+    if getattr(model, "control_every", 1) != 1 or getattr(model, "coefficient_every", 1) != 1:
+        raise ValueError("the C Monte Carlo lane runs the autopilot and the Dryden coefficients every step "
+                         "(no control_rate / coefficient_rate)")
     ac = model.aircraft
     n_el = ac.num_elements
     if not np.all(np.asarray(ac.area) > 0):

@@ -75,3 +75,12 @@ __all__ = ["ACMI_ANGLE_ATOL_DEG", "ACMI_DECIMALS", "ACMI_POSITION_ATOL_M", "CODE
            "F32_IDENTITY", "F32_SHORT_CHAIN", "F64_IDENTITY", "F64_JACOBIAN_MODES", "F64_REORDERED", "F64_SHORT_CHAIN",
            "FINITE_DIFFERENCE_ATOL", "FINITE_DIFFERENCE_RTOL", "FIT_PREDICTION_ATOL", "RTOL", "ROUNDOFF",
            "SIX_DIGITS_ATOL", "tol"]
+
+# --- sampled-data tolerances (control.hold, the Dryden coefficient hold) ---------------------
+
+#: A zero-order hold delays a controller's outputs by at most one control period T (T / 2 on
+#: average): a held closed loop stays within about T x the largest rate of change of the
+#: every-step flight. The bound, in periods (measured: 0.26-0.59 of it at 50, 20 and 10 Hz).
+ZOH_DELAY_STEPS = 1.0
+
+__all__ += ["ZOH_DELAY_STEPS"]

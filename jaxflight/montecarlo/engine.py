@@ -40,6 +40,7 @@ from jax.sharding import Mesh, NamedSharding
 from jax.sharding import PartitionSpec as P
 
 from jaxflight.control.autopilot import Autopilot, AutopilotTargets, flight_angles
+from jaxflight.control.hold import ZeroOrderHold
 from jaxflight.core import integrators, status, stepping
 from jaxflight.core import vecmath as m
 from jaxflight.core.atmosphere import ISA
@@ -253,6 +254,9 @@ class LaneModel:
         self.tracked = tuple(sorted({TRACKED[o] for o in self.outputs if o in TRACKED}))
         self.autopilot = scenario.controls.mode == "autopilot"
         self.gains = scenario.controls.gains_object(self.trim)
+        # physics steps per autopilot update and per Dryden coefficient update (1: every step)
+        self.control_every = scenario.controls.control_every(self.dt) if self.autopilot else 1
+        self.coefficient_every = env.turbulence.coefficient_every(self.dt) if self.turbulence else 1
         # Host-side, settled here: the dispersion spec (element names resolved), every
         # quantity's distribution, and the static parts of what a lane flies with.
         self.dispersion_spec = DispersionSpec.of(scenario.dispersions)
@@ -341,9 +345,12 @@ class LaneModel:
     # ------------------------------------------------------------------ what a lane flies with
 
     def controller(self, params: LaneParams):
-        """The lane's controller: the autopilot (shared gains, per-lane targets), its constant controls or the schedule."""
+        """The lane's controller: the autopilot (shared gains, per-lane targets; held over
+        ``control_every`` steps when the scenario sets a lower ``control_rate``), its constant
+        controls or the schedule."""
         if self.autopilot:
-            return Autopilot(self.gains, params.targets)
+            autopilot = Autopilot(self.gains, params.targets)
+            return autopilot if self.control_every == 1 else ZeroOrderHold(autopilot, self.control_every)
         if params.controls is not None:
             return stepping.ConstantControls(params.controls)
         return self.schedule

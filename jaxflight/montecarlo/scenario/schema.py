@@ -71,6 +71,24 @@ class ScenarioError(FieldError):
     """A problem in a scenario; the message names the source, the field and the fix."""
 
 
+def steps_per_update(rate: float, dt: float) -> int:
+    """Physics steps of dt [s] in one period of an update rate [Hz] (a whole number >= 1).
+
+    Raises ValueError (saying which rates would do) when ``1 / rate`` is not a whole number
+    of steps; the scenario reader turns that into a ``ScenarioError`` naming the field.
+    """
+    if not (rate > 0 and math.isfinite(rate)):
+        raise ValueError(f"must be a rate > 0 [Hz], got {rate}")
+    physics = 1.0 / dt
+    ratio = physics / rate
+    k = round(ratio)
+    if k < 1 or abs(ratio - k) > 1e-6 * max(1.0, ratio):
+        hint = ", ".join(f"{physics / j:g}" for j in range(1, 6))
+        raise ValueError(f"the period 1 / {rate:g} Hz = {1.0 / rate:g} s must be a whole number of physics steps "
+                         f"(dt = {dt:g} s: {ratio:g} steps); use {physics:g} Hz / k, e.g. {hint}, ...")
+    return k
+
+
 # ----------------------------------------------------------------------------------------------
 # distributions
 
@@ -240,7 +258,11 @@ class ControlSpec:
     aircraft's level trim at the mean airspeed target and initial altitude;
     targets "initial" = the lane's own initial value, or a distribution).
     Constant controls may be "trim" (the level trim at the mean initial
-    airspeed and altitude).
+    airspeed and altitude). ``control_rate`` [Hz]: the autopilot's update rate, None (the
+    default) for every physics step; a lower rate runs the autopilot every
+    ``control_every(dt)`` physics steps, its controls held in between (zero-order hold,
+    ``jaxflight.control.hold``) and its integrators advanced by its own period. The period
+    ``1 / control_rate`` must be a whole number of physics steps (checked on reading).
     """
 
     mode: str = "autopilot"
@@ -251,6 +273,11 @@ class ControlSpec:
     altitude_target: Any = "initial"
     airspeed_target: Any = C(55.0)
     heading_target: Any = "initial"
+    control_rate: float | None = None
+
+    def control_every(self, dt: float) -> int:
+        """Physics steps per autopilot update (1 without ``control_rate``); see ``steps_per_update``."""
+        return 1 if self.control_rate is None else steps_per_update(self.control_rate, dt)
 
     def gains_object(self, trim=None) -> AutopilotGains:
         """The autopilot's gains; ``trim``: a ``LevelTrim`` for the feed-forward the scenario leaves unset."""
@@ -284,11 +311,24 @@ class Gust:
 
 @dataclass(frozen=True)
 class Turbulence:
-    """Dryden turbulence (MIL-F-8785C): model "none" or "dryden", severity, intensity_scale (per-lane)."""
+    """Dryden turbulence (MIL-F-8785C): model "none" or "dryden", severity, intensity_scale (per-lane).
+
+    coefficient_rate [Hz]: how often the Dryden filter coefficients (intensities and scale
+    lengths against the height, correlation times against the airspeed) are recomputed; None
+    (the default) for every physics step. A lower rate holds them over ``coefficient_every(dt)``
+    physics steps (the filter states still advance every step with fresh noise;
+    ``jaxflight.environment.wind.WindField.coefficient_every``); its accuracy against every step
+    is measured in docs/performance.md. The period must be a whole number of physics steps.
+    """
 
     model: str = "none"
     severity: str = "light"
     intensity_scale: Dist = C(1.0)
+    coefficient_rate: float | None = None
+
+    def coefficient_every(self, dt: float) -> int:
+        """Physics steps per Dryden coefficient update (1 without ``coefficient_rate``)."""
+        return 1 if self.coefficient_rate is None else steps_per_update(self.coefficient_rate, dt)
 
 
 @dataclass(frozen=True)
@@ -441,4 +481,4 @@ def resolve_trim(scenario: Scenario, aircraft):
 __all__ = ["CONTROL_NAMES", "DATA_DIR", "DEFAULT_SCENARIO_PATH", "EVENT_ACTIONS", "EVENT_NAMES", "OUTPUTS",
            "TRIM_CONTROLS", "ControlSpec", "Dispersions", "Dist", "ElementDispersion", "Environment", "EventSpec",
            "Events", "Gust", "InitialConditions", "Outputs", "Scenario", "ScenarioError", "Simulation", "Turbulence",
-           "Wind", "resolve_trim"]
+           "Wind", "resolve_trim", "steps_per_update"]

@@ -41,6 +41,7 @@ from jaxflight.montecarlo.scenario.schema import (
     Simulation,
     Turbulence,
     Wind,
+    steps_per_update,
 )
 
 
@@ -120,6 +121,31 @@ def _target(chk, parent: dict, key: str, where: str, default):
     return _dist(chk, parent, key, where, C(0.0))
 
 
+def _rate(chk, parent: dict, key: str, where: str, default):
+    """An optional update rate [Hz] (> 0; None when absent); its period is checked against dt by ``_check_rates``."""
+    if key not in parent:
+        return default
+    return chk.number(parent, key, where, positive=True)
+
+
+def _check_rates(chk, scn: Scenario) -> None:
+    """Update rates whose period is not a whole number of physics steps (or is shorter than one) are refused."""
+    dt = scn.simulation.dt
+    rates = (("controls.autopilot.control_rate", scn.controls.control_rate),
+             ("environment.turbulence.coefficient_rate", scn.environment.turbulence.coefficient_rate))
+    uses = {"controls.autopilot.control_rate": (scn.controls.mode == "autopilot", "controls.mode = \"autopilot\""),
+            "environment.turbulence.coefficient_rate": (scn.environment.turbulence.model == "dryden",
+                                                        "environment.turbulence.model = \"dryden\"")}
+    for field, rate in rates:
+        if rate is not None and not uses[field][0]:
+            chk.fail(field, f"applies only with {uses[field][1]}; remove it")
+        if rate is not None:
+            try:
+                steps_per_update(rate, dt)
+            except ValueError as err:
+                chk.fail(field, str(err))
+
+
 def scenario_from_dict(data: dict, source: str = "<dict>", base_dir: str | Path = "") -> Scenario:
     """Build a ``Scenario`` from a parsed TOML document (see ``default_scenario.toml``).
 
@@ -150,6 +176,7 @@ def scenario_from_dict(data: dict, source: str = "<dict>", base_dir: str | Path 
     scn = Scenario(name=name, description=description, aircraft=aircraft, base_dir=str(base_dir),
                    simulation=sim, initial=initial, dispersions=dispersions, controls=controls,
                    environment=environment, events=events, outputs=outputs)
+    _check_rates(chk, scn)
     _check_aircraft(chk, scn)
     return scn
 
@@ -258,7 +285,8 @@ def _read_controls(chk: FieldChecker, data: dict, d0: Scenario):
         schedule = tuple(rows)
     if mode == "schedule" and not sched:
         chk.fail(f"{w}schedule", "mode = \"schedule\" needs a [controls.schedule] table with time = [...]")
-    ap = _section(chk, s, "autopilot", set(GAIN_FIELDS) | {"altitude_target", "airspeed_target", "heading_target"}, w)
+    ap = _section(chk, s, "autopilot", set(GAIN_FIELDS) | {"altitude_target", "airspeed_target", "heading_target",
+                                                           "control_rate"}, w)
     gains = []
     for g in GAIN_FIELDS:
         if g in ap:
@@ -268,6 +296,7 @@ def _read_controls(chk: FieldChecker, data: dict, d0: Scenario):
         altitude_target=_target(chk, ap, "altitude_target", f"{w}autopilot.", d0.controls.altitude_target),
         airspeed_target=_target(chk, ap, "airspeed_target", f"{w}autopilot.", d0.controls.airspeed_target),
         heading_target=_target(chk, ap, "heading_target", f"{w}autopilot.", d0.controls.heading_target),
+        control_rate=_rate(chk, ap, "control_rate", f"{w}autopilot.", d0.controls.control_rate),
     )
     return controls
 
@@ -292,10 +321,12 @@ def _read_environment(chk: FieldChecker, data: dict, d0: Scenario):
                 start=_dist(chk, gs, "start", f"{w}gust.", dg.start),
                 duration=_dist(chk, gs, "duration", f"{w}gust.", dg.duration, positive=True),
                 direction=tuple(x / norm for x in direction))
-    ts = _section(chk, s, "turbulence", {"model", "severity", "intensity_scale"}, w)
+    ts = _section(chk, s, "turbulence", {"model", "severity", "intensity_scale", "coefficient_rate"}, w)
     turb = Turbulence(model=chk.string(ts, "model", f"{w}turbulence.", "dryden" if ts else "none"),
                       severity=chk.string(ts, "severity", f"{w}turbulence.", "light"),
-                      intensity_scale=_dist(chk, ts, "intensity_scale", f"{w}turbulence.", C(1.0), nonnegative=True))
+                      intensity_scale=_dist(chk, ts, "intensity_scale", f"{w}turbulence.", C(1.0), nonnegative=True),
+                      coefficient_rate=_rate(chk, ts, "coefficient_rate", f"{w}turbulence.",
+                                             d0.environment.turbulence.coefficient_rate))
     if turb.model not in ("none", "dryden"):
         chk.fail(f"{w}turbulence.model", f"unknown model {turb.model!r}; use \"dryden\" or \"none\"")
     if turb.severity not in SEVERITIES:

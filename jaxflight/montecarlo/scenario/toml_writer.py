@@ -39,6 +39,8 @@ def scenario_to_dict(s: Scenario) -> dict:
     for t in ("altitude_target", "airspeed_target", "heading_target"):
         v = getattr(c, t)
         ap[t] = v if isinstance(v, str) else _dv(v)
+    if c.control_rate is not None:  # written only when set: older scenarios keep their fingerprints
+        ap["control_rate"] = c.control_rate
     ctl["autopilot"] = ap
     out["controls"] = ctl
     e = s.environment
@@ -51,6 +53,8 @@ def scenario_to_dict(s: Scenario) -> dict:
         "turbulence": {"model": e.turbulence.model, "severity": e.turbulence.severity,
                        "intensity_scale": _dv(e.turbulence.intensity_scale)},
     }
+    if e.turbulence.coefficient_rate is not None:  # only when set, as control_rate
+        out["environment"]["turbulence"]["coefficient_rate"] = e.turbulence.coefficient_rate
     ev = {n: {"enabled": getattr(s.events, n).enabled, "action": getattr(s.events, n).action} for n in EVENT_NAMES}
     ev["load_factor"].update(min=s.events.load_factor_min, max=s.events.load_factor_max)
     out["events"] = ev
