@@ -73,6 +73,9 @@ altitude = [0.0, 200.0]
 """.replace("TRIM_PITCH", f"{TRIM_PITCH_DEG:.6f}")
 N = 300
 SEED = 11
+#: The same scenario with the autopilot at 50 Hz and the Dryden coefficients at 10 Hz (held over 2 and 10 steps).
+HELD_TOML = SMALL_TOML.replace('mode = "autopilot"\n', 'mode = "autopilot"\n[controls.autopilot]\ncontrol_rate = 50.0\n') \
+    .replace("[environment.turbulence]\n", "[environment.turbulence]\ncoefficient_rate = 10.0\n")
 
 
 @pytest.fixture(scope="module")
@@ -121,6 +124,9 @@ BAD = [
     ("[[dispersions.elements]]\nelements = [\"wing\"]", "dispersions.elements[0].elements"),
     ("[outputs]\nnames = [\"altitude\", \"speed\"]", "outputs.names[1]"),
     ("[environment.turbulence]\nseverity = \"extreme\"", "environment.turbulence.severity"),
+    ("[environment.turbulence]\ncoefficient_rate = 30.0", "environment.turbulence.coefficient_rate"),
+    ("[environment.turbulence]\nmodel = \"none\"\ncoefficient_rate = 10.0", "environment.turbulence.coefficient_rate"),
+    ("[controls.autopilot]\ncontrol_rate = 30.0", "controls.autopilot.control_rate"),
     ("[events.nonfinite]\naction = \"flag\"", "events.nonfinite.action"),
     ("[events.load_factor]\nmin = 3.0\nmax = 2.0", "events.load_factor.max"),
     ("bogus = 1", "bogus"),
@@ -289,12 +295,16 @@ LAYOUTS_CHILD = textwrap.dedent("""
     import jax
     from jaxflight import montecarlo as mc
     scn = mc.scenario_from_toml(open(sys.argv[1]).read())
-    runs = {{"1x128": dict(chunk_size=128, devices=jax.devices()[:1]),
-             "1x384": dict(chunk_size=384, devices=jax.devices()[:1]),
-             "2x512": dict(chunk_size=512, devices=jax.devices()[:2])}}
+    held = mc.scenario_from_toml(open(sys.argv[2]).read())
+    assert held.controls.control_every(0.01) == 2 and held.environment.turbulence.coefficient_every(0.01) == 10
+    runs = {{"1x128": (scn, dict(chunk_size=128, devices=jax.devices()[:1])),
+             "1x384": (scn, dict(chunk_size=384, devices=jax.devices()[:1])),
+             "2x512": (scn, dict(chunk_size=512, devices=jax.devices()[:2])),
+             "held 1x128": (held, dict(chunk_size=128, devices=jax.devices()[:1])),
+             "held 2x512": (held, dict(chunk_size=512, devices=jax.devices()[:2]))}}
     out = {{}}
-    for name, kw in runs.items():
-        r = mc.run(scn, {n}, {seed}, keep_final=True, **kw)
+    for name, (s, kw) in runs.items():
+        r = mc.run(s, {n}, {seed}, keep_final=True, **kw)
         out[name] = {{**{{f"lane_{{k}}": v for k, v in r.finals.items()}}, "record_hist": r.record["hist"],
                      "event_counts": r.event_counts, "sample": r.sample, "chunks": r.timing["chunks"],
                      "devices": r.timing["devices"]}}
@@ -304,10 +314,12 @@ LAYOUTS_CHILD = textwrap.dedent("""
         same = (a == b) | (np.isnan(a) & np.isnan(b)) if a.dtype.kind == "f" else a == b
         return int(np.sum(~same))
     report = {{}}
-    for name in ("1x384", "2x512"):
-        report[name] = {{k: differ(out[name][k], v) for k, v in ref.items() if k not in ("chunks", "devices")}}
+    for name, base in (("1x384", "1x128"), ("2x512", "1x128"), ("held 2x512", "held 1x128")):
+        report[name] = {{k: differ(out[name][k], v) for k, v in out[base].items() if k not in ("chunks", "devices")}}
         report[name]["chunks"], report[name]["devices"] = out[name]["chunks"], out[name]["devices"]
-    print("RESULT " + json.dumps(report))
+    # the holds do change the flight (against every step, same lanes)
+    held_vs_every = differ(out["held 1x128"]["lane_state"], ref["lane_state"])
+    print("RESULT " + json.dumps({{"report": report, "held_vs_every_step": held_vs_every}}))
 """)
 
 CHILD = textwrap.dedent("""
@@ -359,9 +371,11 @@ def layouts_child(tmp_path_factory):
     script.write_text(LAYOUTS_CHILD.format(n=N, seed=SEED))
     scn = tmp / "small.toml"
     scn.write_text(SMALL_TOML)
+    held = tmp / "held.toml"
+    held.write_text(HELD_TOML)
     env = _child_env(tmp, devices=2)
     env["XLA_FLAGS"] = " ".join(f for f in env["XLA_FLAGS"].split() if "xla_cpu_use_fusion_emitters" not in f)
-    proc = subprocess.Popen([sys.executable, str(script), str(scn)], env=env, stdout=subprocess.PIPE,
+    proc = subprocess.Popen([sys.executable, str(script), str(scn), str(held)], env=env, stdout=subprocess.PIPE,
                             stderr=subprocess.PIPE, text=True)
     yield proc
     if proc.poll() is None:
@@ -377,16 +391,19 @@ LANE_FLOATS = ("lane_state", "lane_obs", "sample")
 
 
 def test_bitwise_across_layouts_with_default_codegen(layouts_child):
-    """Chunk sizes and device counts change nothing: lane i depends only on (key, i)."""
-    stdout, stderr = layouts_child.communicate(timeout=900)
+    """Chunk sizes and device counts change nothing: lane i depends only on (key, i); also with the
+    autopilot at a lower rate and the Dryden coefficients held (their updates follow the global step)."""
+    stdout, stderr = layouts_child.communicate(timeout=1200)
     assert layouts_child.returncode == 0, stderr[-3000:]
-    report = json.loads(next(x for x in stdout.splitlines() if x.startswith("RESULT "))[len("RESULT "):])
-    assert report["1x384"]["chunks"] == 1 and report["2x512"]["devices"] == 2
+    result = json.loads(next(x for x in stdout.splitlines() if x.startswith("RESULT "))[len("RESULT "):])
+    report = result["report"]
+    assert report["1x384"]["chunks"] == 1 and report["2x512"]["devices"] == 2 and report["held 2x512"]["devices"] == 2
+    assert result["held_vs_every_step"] > 0
     for name, counts in report.items():
         for key, mismatches in counts.items():
             if key in ("chunks", "devices"):
                 continue
-            if name == "2x512" and key in LANE_FLOATS and not XLA_BITWISE_ACROSS_DEVICE_COUNTS:
+            if name.endswith("2x512") and key in LANE_FLOATS and not XLA_BITWISE_ACROSS_DEVICE_COUNTS:
                 assert mismatches <= 0.01 * N * 13, (name, key, mismatches)  # 1-ulp differences, see above
             else:
                 assert mismatches == 0, (name, key, mismatches)

@@ -16,6 +16,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 from scipy import signal, stats
+from tolerances import tol
 
 from jaxflight.environment import wind as w
 
@@ -147,3 +148,52 @@ def test_steady_wind_direction():
     # a wind from heading 0 (world +x) blows towards -x; from heading 90 deg (world -y) towards +y
     np.testing.assert_allclose(np.asarray(w.steady_wind(10.0, 0.0)), [-10.0, 0.0, 0.0], atol=1e-5)
     np.testing.assert_allclose(np.asarray(w.steady_wind(10.0, math.pi / 2, 1.0)), [0.0, 10.0, 1.0], atol=1e-5)
+
+
+# ---------------------------------------------------------------------------------------------- coefficient hold
+
+
+def _climb_series(every, steps=300, climb=10.0, lanes=8):
+    """WindField turbulence (steps, 3, lanes) and its coefficient states along a climb (or level at climb = 0)."""
+    from jaxflight.core.dynamics import Flat
+
+    def one(lane):
+        key = jax.random.fold_in(jax.random.key(5), lane)
+        field = w.WindField(turbulence_key=jax.random.key_data(key), turbulence_start=jax.random.normal(key, (5,)),
+                            severity="moderate", coefficient_every=every)
+
+        def flat(t):
+            return Flat(position=(0.0 * t, 0.0 * t, 150.0 + climb * t), velocity=(55.0 + 0.5 * climb * t, 0.0 * t,
+                                                                                  climb + 0.0 * t),
+                        quaternion=(1.0 + 0.0 * t, 0.0 * t, 0.0 * t, 0.0 * t), omega=(0.0 * t, 0.0 * t, 0.0 * t))
+
+        def body(estate, k):
+            y = flat(k.astype(jnp.float32) * 0.01)
+            air, estate = field.step(estate, k, k * 0.01, y, 0.01)
+            speed = jnp.sqrt(sum(v * v for v in y.velocity))
+            fresh = w.dryden_coefficients(0.01, speed, w.dryden_parameters(y.position[2], "moderate"))
+            held = estate[1] if every > 1 else fresh
+            return estate, (jnp.stack(air), jnp.stack(held), jnp.stack(fresh))
+
+        return jax.lax.scan(body, field.init(flat(0.0)), jnp.arange(steps, dtype=jnp.int32))[1]
+
+    return [np.asarray(x) for x in jax.jit(jax.vmap(one, out_axes=2))(jnp.arange(lanes, dtype=jnp.int32))]
+
+
+def test_held_coefficients_are_piecewise_constant_fresh_values():
+    """Coefficients held over 10 steps: at each update step they are that step's fresh coefficients,
+    and they stay put until the next one (the filter states still move every step)."""
+    every = 10
+    air, held, fresh = _climb_series(every)
+    blocks = held.reshape(-1, every, *held.shape[1:])
+    np.testing.assert_array_equal(blocks, np.repeat(blocks[:, :1], every, axis=1))
+    np.testing.assert_allclose(held[::every], fresh[::every], rtol=tol("identity", "float32"))
+    assert not np.allclose(fresh[::every][1:], fresh[::every][:-1])  # the climb does change them
+    assert np.all(np.diff(air[:, 0], axis=0) != 0)  # the turbulence itself changes every step
+
+
+def test_holding_constant_coefficients_changes_nothing():
+    """In level flight at constant airspeed the coefficients never change: the held filter is the every-step one."""
+    a, _, _ = _climb_series(1, climb=0.0)
+    b, _, _ = _climb_series(10, climb=0.0)
+    np.testing.assert_allclose(b, a, rtol=tol("short_chain", "float32"), atol=tol("short_chain", "float32"))

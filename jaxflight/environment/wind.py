@@ -286,19 +286,81 @@ def _lag_pair_covariance(h):
     return jnp.where(small, i0, c0), jnp.where(small, i1, c1), jnp.where(small, i2, c2)
 
 
-def _lag_pair_step(x1, x2, h, n1, n2, covariance=None):
-    """Exact step of the normalised cascade x1 = xi / (1 + Ts), x2 = x1 / (1 + Ts) over h = dt / T.
-
-    ``covariance``: ``_lag_pair_covariance(h)`` when the caller has it already (stored once).
-    """
+def _lag_pair_coefficients(h, covariance=None):
+    """(decay, l11, l21, l22) of the lag pair's exact step over h = dt / T (see ``_lag_pair_step``)."""
     decay = jnp.exp(-h)
     i0, i1, i2 = _lag_pair_covariance(h) if covariance is None else covariance
     l11 = jnp.sqrt(i0)
     l21 = i1 / l11
     l22 = jnp.sqrt(jnp.maximum(i2 - l21 * l21, 0.0))
+    return decay, l11, l21, l22
+
+
+def _lag_pair_advance(x1, x2, h, n1, n2, coefficients):
+    decay, l11, l21, l22 = coefficients
     new1 = decay * x1 + l11 * n1
     new2 = decay * (x2 + h * x1) + l21 * n1 + l22 * n2
     return new1, new2
+
+
+def _lag_pair_step(x1, x2, h, n1, n2, covariance=None):
+    """Exact step of the normalised cascade x1 = xi / (1 + Ts), x2 = x1 / (1 + Ts) over h = dt / T.
+
+    ``covariance``: ``_lag_pair_covariance(h)`` when the caller has it already (stored once).
+    """
+    return _lag_pair_advance(x1, x2, h, n1, n2, _lag_pair_coefficients(h, covariance))
+
+
+class DrydenCoefficients(NamedTuple):
+    """The coefficients of one exact Dryden filter step (each a () array): what depends on the
+    height (through ``DrydenParameters``) and on the airspeed (through T = L / V), not on the state.
+
+    a_u, b_u: the u filter's decay e^{-h_u} and noise gain sqrt(1 - e^{-2 h_u});
+    h_v, decay_v, l11_v, l21_v, l22_v (and the same for w): the lag pair's h = dt / T, decay
+    and Cholesky factor of its process covariance; sigma_u, sigma_v, sigma_w [m/s] the intensities.
+    """
+
+    a_u: jax.Array
+    b_u: jax.Array
+    h_v: jax.Array
+    decay_v: jax.Array
+    l11_v: jax.Array
+    l21_v: jax.Array
+    l22_v: jax.Array
+    h_w: jax.Array
+    decay_w: jax.Array
+    l11_w: jax.Array
+    l21_w: jax.Array
+    l22_w: jax.Array
+    sigma_u: jax.Array
+    sigma_v: jax.Array
+    sigma_w: jax.Array
+
+
+def dryden_coefficients(dt, airspeed, params: DrydenParameters) -> DrydenCoefficients:
+    """The ``DrydenCoefficients`` of a step of ``dt`` [s] at ``airspeed`` [m/s] (floored at 1 m/s)."""
+    v = jnp.maximum(airspeed, MIN_AIRSPEED)
+    h_u = dt * v / params.length_u
+    h_v = dt * v / params.length_v
+    h_w = dt * v / params.length_w
+    # The covariance series of both lag pairs, stored once (``vecmath.materialize``): each
+    # coefficient's sqrt / divide is a kernel of its own in XLA:CPU, and would otherwise
+    # recompute the 14-term series it reads (the same arithmetic, so the same values).
+    cov = m.materialize(*_lag_pair_covariance(h_v), *_lag_pair_covariance(h_w))
+    a_u = jnp.exp(-h_u)
+    b_u = jnp.sqrt(-jnp.expm1(-2.0 * h_u))
+    return DrydenCoefficients(a_u, b_u, h_v, *_lag_pair_coefficients(h_v, cov[:3]),
+                              h_w, *_lag_pair_coefficients(h_w, cov[3:]),
+                              params.sigma_u, params.sigma_v, params.sigma_w)
+
+
+def dryden_advance(state: DrydenState, noise, c: DrydenCoefficients) -> DrydenState:
+    """One exact filter step with given coefficients (``noise``: (5,) fresh standard draws)."""
+    n = [noise[..., i] for i in range(NOISE_DIM)]
+    u = c.a_u * state.u + c.b_u * n[0]
+    v1, v2 = _lag_pair_advance(state.v1, state.v2, c.h_v, n[1], n[2], (c.decay_v, c.l11_v, c.l21_v, c.l22_v))
+    w1, w2 = _lag_pair_advance(state.w1, state.w2, c.h_w, n[3], n[4], (c.decay_w, c.l11_w, c.l21_w, c.l22_w))
+    return DrydenState(u, v1, v2, w1, w2)
 
 
 def dryden_step(state: DrydenState, noise, dt, airspeed, params: DrydenParameters):
@@ -313,26 +375,20 @@ def dryden_step(state: DrydenState, noise, dt, airspeed, params: DrydenParameter
     Returns:
       (new_state, (u_g, v_g, w_g)): the turbulence velocity at the END of the
       step in body axes (x forward, y port, z up) [m/s], a 3-tuple of ().
+
+    ``dryden_coefficients`` then ``dryden_advance``: a caller that holds the coefficients over
+    several steps (``WindField.coefficient_every``) calls the two itself.
     """
-    v = jnp.maximum(airspeed, MIN_AIRSPEED)
-    n = [noise[..., i] for i in range(NOISE_DIM)]
-    h_u = dt * v / params.length_u
-    h_v = dt * v / params.length_v
-    h_w = dt * v / params.length_w
-    # The covariance series of both lag pairs, stored once (``vecmath.materialize``): each
-    # coefficient's sqrt / divide is a kernel of its own in XLA:CPU, and would otherwise
-    # recompute the 14-term series it reads (the same arithmetic, so the same values).
-    cov = m.materialize(*_lag_pair_covariance(h_v), *_lag_pair_covariance(h_w))
-    a_u = jnp.exp(-h_u)
-    u = a_u * state.u + jnp.sqrt(-jnp.expm1(-2.0 * h_u)) * n[0]
-    v1, v2 = _lag_pair_step(state.v1, state.v2, h_v, n[1], n[2], cov[:3])
-    w1, w2 = _lag_pair_step(state.w1, state.w2, h_w, n[3], n[4], cov[3:])
-    new = DrydenState(u, v1, v2, w1, w2)
+    new = dryden_advance(state, noise, dryden_coefficients(dt, airspeed, params))
     return new, dryden_output(new, params)
 
 
 def dryden_output(state: DrydenState, params: DrydenParameters):
-    """Turbulence velocity (u_g, v_g, w_g) [m/s], body axes, of a filter state."""
+    """Turbulence velocity (u_g, v_g, w_g) [m/s], body axes, of a filter state.
+
+    ``params``: anything with ``sigma_u``, ``sigma_v``, ``sigma_w`` [m/s] (``DrydenParameters``,
+    ``DrydenCoefficients``).
+    """
     return (params.sigma_u * state.u,
             params.sigma_v * (SQRT3 * state.v1 + (1.0 - SQRT3) * state.v2),
             params.sigma_w * (SQRT3 * state.w1 + (1.0 - SQRT3) * state.w2))
@@ -428,6 +484,15 @@ class WindField:
     (so a lane's turbulence depends only on its key and the step index). The
     filters' time constants use the airspeed relative to steady + gust.
 
+    Coefficient hold (``coefficient_every`` = c > 1): the filter coefficients
+    (``DrydenCoefficients``: the intensities and scale lengths at the height, the correlation
+    times at the airspeed) are recomputed only at the steps with k % c == 0 and held for the
+    c steps from there (a ``lax.cond`` on the step index); the filter states still advance
+    every step with that step's noise, exactly for the held coefficients. The state is then
+    ``(DrydenState, DrydenCoefficients)``; the first step must be at a multiple of c (the Monte
+    Carlo engine starts every lane at k = 0). Its accuracy against every step is measured in
+    docs/performance.md; c = 1 (the default) is the every-step filter, unchanged.
+
     Attributes (() arrays or Python floats, per lane):
       steady: (3,) world-frame steady air velocity [m/s] (tuple or array).
       gust_amplitude, gust_start, gust_duration: the gust [m/s], [s], [s]; None: no gust.
@@ -449,6 +514,7 @@ class WindField:
     gust_direction: tuple = static_field(default=(0.0, 0.0, 1.0))
     severity: str = static_field(default="light")
     ground_altitude: float = static_field(default=0.0)
+    coefficient_every: int = static_field(default=1)
 
     def _mean_air(self, t):
         w = tuple(self.steady) if isinstance(self.steady, tuple) else m.unstack(jnp.asarray(self.steady))
@@ -465,24 +531,41 @@ class WindField:
         if self.turbulence_key is None:
             return ()
         start = jnp.zeros(NOISE_DIM) if self.turbulence_start is None else self.turbulence_start
-        return dryden_stationary(start)
+        state = dryden_stationary(start)
+        if self.coefficient_every == 1:
+            return state
+        # placeholders: the first step (k % coefficient_every == 0) computes the coefficients
+        return state, DrydenCoefficients(*(jnp.zeros_like(state.u) for _ in DrydenCoefficients._fields))
 
     def air_at_start(self, y, estate):
         """World air velocity 3-tuple [m/s] at t = 0 and state ``y`` (before the first step)."""
         w = self._mean_air(0.0)
         if self.turbulence_key is not None:
-            w = m.add(w, m.quat_rotate(y.quaternion, dryden_output(estate, self._parameters(y))))
+            filters = estate if self.coefficient_every == 1 else estate[0]
+            w = m.add(w, m.quat_rotate(y.quaternion, dryden_output(filters, self._parameters(y))))
         return w
 
     def step(self, estate, k, t, y, dt):
         w = self._mean_air(t)
         if self.turbulence_key is None:
             return w, estate
-        v_rel = m.add(y.velocity, m.scale(-1.0, w))
-        speed = m.safe_sqrt(m.dot(v_rel, v_rel), 0.0)
         noise = jnp.stack(m.materialize(*step_noise(self.turbulence_key, k)))
-        estate, gust_body = dryden_step(estate, noise, dt, speed, self._parameters(y))
-        return m.add(w, m.quat_rotate(y.quaternion, gust_body)), estate
+        if self.coefficient_every == 1:
+            estate, gust_body = dryden_step(estate, noise, dt, self._relative_speed(y, w), self._parameters(y))
+            return m.add(w, m.quat_rotate(y.quaternion, gust_body)), estate
+        filters, held = estate
+
+        def update(_):
+            return dryden_coefficients(dt, self._relative_speed(y, w), self._parameters(y))
+
+        held = jax.lax.cond(k % self.coefficient_every == 0, update, lambda _: held, None)
+        filters = dryden_advance(filters, noise, held)
+        return m.add(w, m.quat_rotate(y.quaternion, dryden_output(filters, held))), (filters, held)
+
+    @staticmethod
+    def _relative_speed(y, w):
+        v_rel = m.add(y.velocity, m.scale(-1.0, w))
+        return m.safe_sqrt(m.dot(v_rel, v_rel), 0.0)
 
 
 __all__ = [
@@ -494,9 +577,12 @@ __all__ = [
     "SEVERITIES",
     "W20",
     "WindField",
+    "DrydenCoefficients",
     "DrydenParameters",
     "DrydenState",
     "body_to_world",
+    "dryden_advance",
+    "dryden_coefficients",
     "dryden_output",
     "dryden_parameters",
     "dryden_psd",

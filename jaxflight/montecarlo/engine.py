@@ -301,7 +301,8 @@ class LaneModel:
                 "turbulence_key": jax.random.fold_in(lk, stream_id("environment.turbulence"))}
         wind = WindField(steady=wind_mod.steady_components(speed, from_h * _DEG, vert), **gust, **turbulence,
                          gust_direction=tuple(float(x) for x in env.gust.direction),
-                         severity=env.turbulence.severity, ground_altitude=float(env.ground_altitude))
+                         severity=env.turbulence.severity, ground_altitude=float(env.ground_altitude),
+                         coefficient_every=self.coefficient_every)
         vals = {f: draw(getattr(ic, f), lk, f"initial.{f}") for f in
                 ("altitude", "airspeed", "roll_deg", "pitch_deg", "heading_deg", "flight_path_angle_deg",
                  "roll_rate_deg_s", "pitch_rate_deg_s", "yaw_rate_deg_s")}
