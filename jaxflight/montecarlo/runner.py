@@ -359,12 +359,76 @@ def run(scenario: Scenario | str | Path, n: int, key=0, *, chunk_size: int | Non
     """
     if not isinstance(scenario, Scenario):
         scenario = load_scenario(scenario)
+    n = _checked_lanes(n)
+    plan = _plan(scenario, n, _key(key), chunk_size, devices, inject_nan, keep_final)
+    acc = _Accumulator(plan.model)
+    start_chunk, finals_parts = 0, []
+    if checkpoint_dir is not None:
+        checkpoint_dir = Path(checkpoint_dir)
+        if resume:
+            start_chunk, finals_parts = _resume(checkpoint_dir, plan.meta, acc, keep_final)
+    compiled, compile_s = _compiled(plan)
+    sink = _ChunkSink(plan, acc, checkpoint_dir, checkpoint_every, durable, keep_final, finals_parts,
+                      _progress_reporter(progress, plan, start_chunk))
+    t_run = time.perf_counter()
+    _stream_chunks(compiled, plan, start_chunk, sink.take)
+    run_s = time.perf_counter() - t_run
+    sink.close()
+    timing = _timing(plan, start_chunk, compile_s, run_s)
+    return _result(scenario, n, plan.key_data, plan.model, acc, finals_parts if keep_final else None, timing)
+
+
+def _checked_lanes(n) -> int:
+    """``n`` as an int, refused (ValueError) outside 1 .. the int32 lane index."""
     n = int(n)
     if n < 1:
         raise ValueError(f"n must be >= 1 aircraft, got {n}")
     if n >= 2**31 - 2**24:
         raise ValueError(f"n = {n} exceeds the int32 lane index; split the run over several keys")
-    key = _key(key)
+    return n
+
+
+def _injection(inject_nan) -> np.ndarray:
+    """The kernel's fault-injection vector: (MAX_INJECT + 1,) float32 lane ids (-1: none), then the time [s]."""
+    inject = np.full(MAX_INJECT + 1, -1.0, np.float32)
+    if inject_nan is not None:
+        lanes, t_inj = inject_nan
+        lanes = list(lanes)[:MAX_INJECT]
+        inject[:len(lanes)] = lanes
+        inject[MAX_INJECT] = float(t_inj)
+    return inject
+
+
+@dataclasses.dataclass
+class _Plan:
+    """What one run flies: the scenario's kernel on its layout, every chunk's arguments, its checkpoint identity."""
+
+    scenario: Scenario
+    n: int
+    model: LaneModel
+    fn: Callable
+    executables: dict
+    mesh: object
+    chunk: int
+    total_chunks: int
+    devices: int
+    key: object  # the run key, replicated over the mesh
+    key_data: list
+    n_arg: object
+    inject: object
+    meta: dict  # what a checkpoint must match to be resumed
+
+    def start_of(self, c: int):
+        """The first lane of chunk ``c``, as the kernel's replicated int32 argument."""
+        return _replicated(jnp.int32(c * self.chunk), self.mesh)
+
+    @property
+    def steps_per_lane(self) -> int:
+        return self.scenario.simulation.steps
+
+
+def _plan(scenario: Scenario, n: int, key, chunk_size, devices, inject_nan, keep_final: bool) -> _Plan:
+    """The layout, the (cached) kernel and the replicated chunk arguments of a run."""
     mesh = make_mesh(devices)
     D = mesh.devices.size
     layout = choose_layout(n, D, chunk_size)
@@ -372,89 +436,109 @@ def run(scenario: Scenario | str | Path, n: int, key=0, *, chunk_size: int | Non
     total_chunks = -(-n // chunk)
     sample = min(scenario.outputs.sample_lanes, layout.per_device)
     model, fn, executables = _kernel(scenario, layout, mesh, sample)
-
-    inject = np.full(MAX_INJECT + 1, -1.0, np.float32)  # fault injection: lane ids, then the time [s]
-    if inject_nan is not None:
-        lanes, t_inj = inject_nan
-        lanes = list(lanes)[:MAX_INJECT]
-        inject[:len(lanes)] = lanes
-        inject[MAX_INJECT] = float(t_inj)
     key_data = _key_data(key)
-    inject = _replicated(jnp.asarray(inject), mesh)
-    n_arg = _replicated(jnp.int32(n), mesh)
-    key = _replicated(key, mesh)
-    start_of = lambda c: _replicated(jnp.int32(c * chunk), mesh)
+    inject = _replicated(jnp.asarray(_injection(inject_nan)), mesh)
+    meta = {"fingerprint": scenario.fingerprint(), "n": n, "key_data": key_data, "chunk_size": chunk,
+            "keep_final": bool(keep_final), "total_chunks": total_chunks,
+            "inject": [float(x) for x in np.asarray(inject)]}
+    return _Plan(scenario=scenario, n=n, model=model, fn=fn, executables=executables, mesh=mesh, chunk=chunk,
+                 total_chunks=total_chunks, devices=D, key=_replicated(key, mesh), key_data=key_data,
+                 n_arg=_replicated(jnp.int32(n), mesh), inject=inject, meta=meta)
 
-    acc = _Accumulator(model)
-    finals_parts = []
-    start_chunk = 0
-    meta_run = {"fingerprint": scenario.fingerprint(), "n": n, "key_data": key_data, "chunk_size": chunk,
-                "keep_final": bool(keep_final), "total_chunks": total_chunks,
-                "inject": [float(x) for x in np.asarray(inject)]}
-    writer = jax.process_index() == 0
-    if checkpoint_dir is not None:
-        checkpoint_dir = Path(checkpoint_dir)
-        found = ckpt.load_checkpoint(checkpoint_dir) if resume else None
-        if found is not None:
-            meta, arrays = found
-            for field in ("fingerprint", "n", "key_data", "chunk_size", "keep_final", "inject"):
-                if meta.get(field) != meta_run[field]:
-                    raise ValueError(f"{checkpoint_dir}: the checkpoint there is of another run ({field} differs: "
-                                     f"{meta.get(field)!r} vs {meta_run[field]!r}); use another folder or resume=False")
-            acc.load(arrays)
-            start_chunk = int(meta["chunks_done"])
-            if keep_final:
-                for c in range(start_chunk):
-                    finals_parts.append(ckpt.load_npz(ckpt.finals_path(checkpoint_dir, c)))
 
+#: Fields a checkpoint must share with the run that resumes it.
+_RESUME_FIELDS = ("fingerprint", "n", "key_data", "chunk_size", "keep_final", "inject")
+
+
+def _resume(checkpoint_dir: Path, meta_run: dict, acc: _Accumulator, keep_final: bool):
+    """(chunks already done, their per-lane finals) from the checkpoint in ``checkpoint_dir`` (0, [] if none).
+
+    Loads the accumulators into ``acc``; a checkpoint of another run raises ``ValueError``.
+    """
+    found = ckpt.load_checkpoint(checkpoint_dir)
+    if found is None:
+        return 0, []
+    meta, arrays = found
+    for field in _RESUME_FIELDS:
+        if meta.get(field) != meta_run[field]:
+            raise ValueError(f"{checkpoint_dir}: the checkpoint there is of another run ({field} differs: "
+                             f"{meta.get(field)!r} vs {meta_run[field]!r}); use another folder or resume=False")
+    acc.load(arrays)
+    start_chunk = int(meta["chunks_done"])
+    finals = [ckpt.load_npz(ckpt.finals_path(checkpoint_dir, c)) for c in range(start_chunk)] if keep_final else []
+    return start_chunk, finals
+
+
+def _compiled(plan: _Plan):
+    """(the compiled chunk kernel, seconds spent compiling it now: 0 when this process has it already)."""
     t0 = time.perf_counter()
-    if "exe" not in executables:
-        executables["exe"] = fn.lower(key, start_of(0), n_arg, inject).compile()
-    compiled = executables["exe"]
-    compile_s = time.perf_counter() - t0
+    if "exe" not in plan.executables:
+        plan.executables["exe"] = plan.fn.lower(plan.key, plan.start_of(0), plan.n_arg, plan.inject).compile()
+    return plan.executables["exe"], time.perf_counter() - t0
 
-    steps_per_lane = scenario.simulation.steps
-    bar = None
-    report = progress if callable(progress) else None
+
+def _progress_reporter(progress, plan: _Plan, start_chunk: int):
+    """``(update(done, lanes_in_chunk), close())`` for ``progress``: a tqdm bar (True), a callable, or nothing."""
+    steps = plan.steps_per_lane
     if progress is True:
         from tqdm.auto import tqdm
 
-        bar = tqdm(total=n * steps_per_lane, unit="aircraft-steps", unit_scale=True, smoothing=0.3,
-                   desc=f"montecarlo {scenario.name}", initial=min(start_chunk * chunk, n) * steps_per_lane)
+        bar = tqdm(total=plan.n * steps, unit="aircraft-steps", unit_scale=True, smoothing=0.3,
+                   desc=f"montecarlo {plan.scenario.name}", initial=min(start_chunk * plan.chunk, plan.n) * steps)
+        return (lambda done, lanes: bar.update(lanes * steps)), bar.close
+    if callable(progress):
+        return (lambda done, lanes: progress(done, plan.total_chunks, min(done * plan.chunk, plan.n) * steps)), \
+            (lambda: None)
+    return (lambda done, lanes: None), (lambda: None)
 
-    t_run = time.perf_counter()
-    pending = None
-    c = start_chunk
-    if c < total_chunks:
-        pending = (c, compiled(key, start_of(c), n_arg, inject))
+
+class _ChunkSink:
+    """What happens to each finished chunk on the host: merged into the accumulators, its finals kept,
+    the checkpoint written every ``checkpoint_every`` chunks (process 0 only), the progress reported."""
+
+    def __init__(self, plan: _Plan, acc: _Accumulator, checkpoint_dir, checkpoint_every: int, durable: bool,
+                 keep_final: bool, finals_parts: list, reporter):
+        self.plan, self.acc, self.dir, self.every, self.durable = plan, acc, checkpoint_dir, checkpoint_every, durable
+        self.keep_final, self.finals_parts = keep_final, finals_parts
+        self.update, self.close = reporter
+        self.writer = jax.process_index() == 0
+
+    def take(self, c: int, out: dict):
+        plan = self.plan
+        self.acc.add(out, c, plan.n)
+        if self.keep_final:
+            part = _finals_arrays(out, plan.n, plan.model.dt)
+            self.finals_parts.append(part)
+            if self.dir is not None and self.writer:
+                ckpt.save_npz(ckpt.finals_path(self.dir, c), part, self.durable)
+        done = c + 1
+        if self.dir is not None and self.writer and (done % self.every == 0 or done == plan.total_chunks):
+            ckpt.save_checkpoint(self.dir, dict(plan.meta, chunks_done=done), self.acc.state(), self.durable)
+        self.update(done, min(plan.chunk, plan.n - c * plan.chunk))
+
+
+def _stream_chunks(compiled, plan: _Plan, start_chunk: int, take) -> None:
+    """Run chunks ``start_chunk ..`` in order, ``take(c, out)`` on each; chunk c + 1 is dispatched before
+    chunk c's results are taken, so the devices do not wait for the host."""
+    def run(c):
+        return compiled(plan.key, plan.start_of(c), plan.n_arg, plan.inject)
+
+    pending = (start_chunk, run(start_chunk)) if start_chunk < plan.total_chunks else None
     while pending is not None:
         c, out = pending
         nxt = c + 1
-        pending = (nxt, compiled(key, start_of(nxt), n_arg, inject)) if nxt < total_chunks else None
-        acc.add(out, c, n)
-        lanes_in_chunk = min(chunk, n - c * chunk)
-        if keep_final:
-            part = _finals_arrays(out, n, model.dt)
-            finals_parts.append(part)
-            if checkpoint_dir is not None and writer:
-                ckpt.save_npz(ckpt.finals_path(checkpoint_dir, c), part, durable)
-        done = c + 1
-        if checkpoint_dir is not None and writer and (done % checkpoint_every == 0 or done == total_chunks):
-            ckpt.save_checkpoint(checkpoint_dir, dict(meta_run, chunks_done=done), acc.state(), durable)
-        if bar is not None:
-            bar.update(lanes_in_chunk * steps_per_lane)
-        if report is not None:
-            report(done, total_chunks, min(done * chunk, n) * steps_per_lane)
-    run_s = time.perf_counter() - t_run
-    if bar is not None:
-        bar.close()
+        pending = (nxt, run(nxt)) if nxt < plan.total_chunks else None
+        take(c, out)
 
-    lanes_run = max(n - start_chunk * chunk, 0)
-    timing = {"compile_s": compile_s, "run_s": run_s, "aircraft_steps": lanes_run * steps_per_lane,
-              "aircraft_steps_per_s": lanes_run * steps_per_lane / max(run_s, 1e-9), "chunk_size": chunk,
-              "chunks": total_chunks, "devices": D, "resumed_chunks": start_chunk,
-              "processes": jax.process_count()}
-    return _result(scenario, n, key_data, model, acc, finals_parts if keep_final else None, timing)
+
+def _timing(plan: _Plan, start_chunk: int, compile_s: float, run_s: float) -> dict:
+    """The result's timing dict (the lanes of resumed chunks are not counted as run)."""
+    lanes_run = max(plan.n - start_chunk * plan.chunk, 0)
+    steps = lanes_run * plan.steps_per_lane
+    return {"compile_s": compile_s, "run_s": run_s, "aircraft_steps": steps,
+            "aircraft_steps_per_s": steps / max(run_s, 1e-9), "chunk_size": plan.chunk,
+            "chunks": plan.total_chunks, "devices": plan.devices, "resumed_chunks": start_chunk,
+            "processes": jax.process_count()}
 
 
 def _result(scenario, n, key_data, model, acc: _Accumulator, finals_parts, timing) -> MonteCarloResult:
