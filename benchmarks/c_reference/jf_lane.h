@@ -15,6 +15,13 @@
  *      its loads: event bits, the first step of each; a lane with a "stop" event keeps its state.
  * Not here: the per-record finiteness guard (the nonfinite event), statistics and outputs.
  *
+ * Switches (run time, one branch per step outside the per-lane loops; for the per-feature cost
+ * benchmark, benchmarks/feature_costs.py): MC_GUST and MC_TURB off skip the gust's and the
+ * turbulence's loops; the ablate word's bit 1 replaces step 2 by a rate damper about the trim
+ * feed-forward (throttle trim - 0.01 p, elevator trim + 0.05 omega_y, aileron -0.05 p, rudder
+ * 0.05 omega_z: per-lane controls that change every step, as benchmarks/core_overhead.py's
+ * bare_step_controls), bit 2 drops step 4's monitor (every lane integrates).
+ *
  * Inputs (jf_mc_rollout_*): mc (double constants, layout MC_* below), lane rows (LR_* rows of n
  * REAL), y (13 rows of n, in/out), aux (7 rows of n: Dryden state u v1 v2 w1 w2, the altitude
  * and airspeed integrals; in/out), words (2 rows of n uint32: turbulence key words), events (n
@@ -38,7 +45,8 @@
 #define MC_GAINS 36       /* 18: AutopilotGains in field order */
 #define MC_NEL 54
 #define MC_EL 55          /* then 5 E: coef_mask, inc_mask, stall_check, stall_lo, stall_hi (rows of E), */
-                          /* then one "ablate" word for tests (bit 0: no anti-windup): 0 normally */
+                          /* then one "ablate" word (bit 0: no anti-windup, for tests; bit 1: a rate */
+                          /* damper instead of the autopilot; bit 2: no events): 0 normally */
 /* lane rows */
 #define LR_MASS 0
 #define LR_INERTIA 1
@@ -115,7 +123,10 @@ void MC_ROLLOUT(const double *params, const double *mc, const REAL *lane, REAL *
     const REAL k_q = (REAL)gn[8], k_v = (REAL)gn[9], ki_v = (REAL)gn[10], k_roll = (REAL)gn[11];
     const REAL k_p = (REAL)gn[12], k_head = (REAL)gn[13], max_roll = (REAL)gn[14], k_r = (REAL)gn[15];
     const REAL max_ai = (REAL)gn[16], max_vi = (REAL)gn[17];
-    const int windup = ((int)mc[MC_EL + 5 * (int)mc[MC_NEL]] & 1) != 0; /* test ablation: integrate when saturated */
+    const int ablate = (int)mc[MC_EL + 5 * (int)mc[MC_NEL]];
+    const int windup = (ablate & 1) != 0;   /* test ablation: integrate when saturated */
+    const int damper = (ablate & 2) != 0;   /* feature costs: a rate damper instead of the autopilot */
+    const int no_events = (ablate & 4) != 0; /* feature costs: no monitor */
     const REAL two_pi = (REAL)(2.0 * 3.14159265358979323846), pi = (REAL)3.14159265358979323846;
     long nblocks = (n + BLOCK - 1) / BLOCK;
     int threads = omp_get_max_threads();
@@ -159,13 +170,21 @@ void MC_ROLLOUT(const double *params, const double *mc, const REAL *lane, REAL *
         for (long k = k0; k < k0 + steps; k++) {
             const REAL t = (REAL)k * dt;
             /* 1. wind: steady + gust along its direction, then the turbulence */
-            FOR_LANES { /* libm */
-                REAL ph = (t - gust[1][i]) / gust[2][i];
-                int inside = (ph >= 0) & (ph <= 1);
-                REAL pc = ph < 0 ? 0 : ph > 1 ? 1 : ph;
-                REAL gm = (REAL)0.5 * gust[0][i] * (1 - COS(two_pi * pc));
-                gm = (gust_on & inside) ? gm : 0;
-                REAL wx = steady[0][i] + gm * gdx, wy = steady[1][i] + gm * gdy, wz = steady[2][i] + gm * gdz;
+            if (gust_on) {
+                FOR_LANES { /* libm */
+                    REAL ph = (t - gust[1][i]) / gust[2][i];
+                    int inside = (ph >= 0) & (ph <= 1);
+                    REAL pc = ph < 0 ? 0 : ph > 1 ? 1 : ph;
+                    REAL gm = (REAL)0.5 * gust[0][i] * (1 - COS(two_pi * pc));
+                    gm = inside ? gm : 0;
+                    L.wind[0][i] = steady[0][i] + gm * gdx;
+                    L.wind[1][i] = steady[1][i] + gm * gdy;
+                    L.wind[2][i] = steady[2][i] + gm * gdz;
+                }
+            }
+            FOR_LANES { /* without the gust: the steady wind alone */
+                REAL wx = gust_on ? L.wind[0][i] : steady[0][i], wy = gust_on ? L.wind[1][i] : steady[1][i];
+                REAL wz = gust_on ? L.wind[2][i] : steady[2][i];
                 L.wind[0][i] = wx; L.wind[1][i] = wy; L.wind[2][i] = wz;
                 REAL ax = y[3][i] - wx, ay = y[4][i] - wy, az = y[5][i] - wz;
                 REAL v2 = ax * ax + ay * ay + az * az;
@@ -187,6 +206,13 @@ void MC_ROLLOUT(const double *params, const double *mc, const REAL *lane, REAL *
                     L.wind[2][i] += vz + qw * tz + (qx * ty - qy * tx);
                 }
             }
+            if (damper) {
+                /* 2'. a rate damper about the trim instead of the autopilot (per-lane controls, every step) */
+                FOR_LANES {
+                    u[0][i] = trim_thr - (REAL)0.01 * y[10][i]; u[1][i] = (REAL)-0.05 * y[10][i];
+                    u[2][i] = trim_elev + (REAL)0.05 * y[11][i]; u[3][i] = (REAL)0.05 * y[12][i]; u[4][i] = 0;
+                }
+            } else {
             /* 2. the autopilot (control.autopilot.autopilot_from_flat) */
             FOR_LANES { /* libm */
                 REAL ax = y[3][i] - L.wind[0][i], ay = y[4][i] - L.wind[1][i], az = y[5][i] - L.wind[2][i];
@@ -231,8 +257,18 @@ void MC_ROLLOUT(const double *params, const double *mc, const REAL *lane, REAL *
                 vi[i] = nv < -max_vi ? -max_vi : nv > max_vi ? max_vi : nv;
                 u[0][i] = thr; u[1][i] = ail; u[2][i] = elev; u[3][i] = rud; u[4][i] = 0;
             }
+            }
             /* 3. the dispersed derivative at the start of the step, one Euler step */
             DERIV_MC(&m, (const REAL (*)[BLOCK])u, y, k1, nb, &L);
+            if (no_events) {
+            /* 4'. no monitor: every lane integrates */
+            FOR_LANES {
+                for (int j = 0; j < 13; j++) y[j][i] += dt * k1[j][i];
+                REAL qw = y[6][i], qx = y[7][i], qy = y[8][i], qz = y[9][i];
+                REAL inv = 1 / SQRT(qw * qw + qx * qx + qy * qy + qz * qz);
+                y[6][i] = qw * inv; y[7][i] = qx * inv; y[8][i] = qy * inv; y[9][i] = qz * inv;
+            }
+            } else {
             /* 4. events on the start-of-step state and loads; a stopped lane holds its state */
             FOR_LANES {
                 int bits = (int)ev[i], fresh = 0;
@@ -248,6 +284,7 @@ void MC_ROLLOUT(const double *params, const double *mc, const REAL *lane, REAL *
                 REAL qw = y[6][i], qx = y[7][i], qy = y[8][i], qz = y[9][i];
                 REAL inv = 1 / SQRT(qw * qw + qx * qx + qy * qy + qz * qz);
                 y[6][i] = qw * inv; y[7][i] = qx * inv; y[8][i] = qy * inv; y[9][i] = qz * inv;
+            }
             }
         }
         for (int j = 0; j < 13; j++)
