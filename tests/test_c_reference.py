@@ -275,7 +275,9 @@ def test_montecarlo_lane_matches_jaxflight():
         assert not agrees(lib.montecarlo(ablated, model.steps)), index
     # the feature-cost switches (benchmarks/feature_costs.py): without the monitor no lane stops here
     # (no "stop" event fired), so the states are the same; the rate damper flies otherwise
-    switched = lambda bits: dict(inputs, const=np.concatenate([inputs["const"][:-1], [float(bits)]]))
+    def switched(bits):
+        return dict(inputs, const=np.concatenate([inputs["const"][:-1], [float(bits)]]))
+
     no_events = lib.montecarlo(switched(4), model.steps)
     assert np.count_nonzero(out["events"] & inputs["const"][4].astype(int)) == 0
     np.testing.assert_array_equal(no_events["y"], out["y"])
