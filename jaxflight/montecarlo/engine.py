@@ -9,7 +9,11 @@
 * ``step(params, carry, k)``: one time step ``k`` (global step index): wind
   (steady + 1-cosine gust + Dryden turbulence fed by ``fold_in(turbulence_key, k)``),
   controls (constant, schedule or the PID autopilot), one integrator step that
-  also returns the loads diagnostics of its first stage, and the events;
+  also returns the loads diagnostics of its first stage, and the events; a scenario's
+  ``control_rate`` runs the autopilot every ``control_every`` steps (controls held:
+  ``control.hold.ZeroOrderHold``) and its turbulence ``coefficient_rate`` holds the Dryden
+  coefficients over ``coefficient_every`` steps (``WindField.coefficient_every``), both keyed
+  to the global step index, so lanes stay independent of the chunking;
 * ``observe(params, carry)``: the chosen outputs of a lane.
 
 ``chunk_kernel`` lays ``chunk`` consecutive lanes over a 1-D device mesh with
