@@ -155,6 +155,41 @@ def _scenario(steps: int, gust: bool, turbulence: bool):
     return base.replace(simulation=sim, environment=env)
 
 
+#: ``--holds``: the full lane with the lower-rate options (jaxflight only; each against "+ statistics").
+HOLDS = {"holds: autopilot at 50 Hz": (50.0, None), "holds: Dryden coefficients at 10 Hz": (None, 10.0),
+         "holds: both": (50.0, 10.0)}
+
+
+def build_holds(n: int, steps: int):
+    """{(row, "jaxflight"): (call(k), aircraft-steps per call)} for ``HOLDS``: ``chunk_kernel`` of the
+    default scenario with ``control_rate`` / ``coefficient_rate`` set."""
+    import jax
+    import jax.numpy as jnp
+
+    from jaxflight.montecarlo.engine import ChunkLayout, LaneModel, chunk_kernel, make_mesh
+
+    devices = jax.devices()
+    mesh, layout = make_mesh(devices), ChunkLayout(n // len(devices), len(devices))
+    args = (jax.random.key_data(jax.random.PRNGKey(0)), jnp.int32(0), jnp.int32(n), jnp.full((5,), -1.0, jnp.float32))
+    calls = {}
+    for row, (control, coefficient) in HOLDS.items():
+        scn = _scenario(steps, True, True)
+        env = scn.environment
+        scn = scn.replace(controls=dataclasses.replace(scn.controls, control_rate=control),
+                          environment=dataclasses.replace(env, turbulence=dataclasses.replace(
+                              env.turbulence, coefficient_rate=coefficient)))
+        model = LaneModel(scn.validate())
+        compiled = chunk_kernel(model, layout, mesh, min(scn.outputs.sample_lanes, layout.per_device)).lower(
+            *args).compile()
+
+        def call(reps, compiled=compiled):
+            for _ in range(reps):
+                jax.block_until_ready(compiled(*args))
+
+        calls[row, "jaxflight"] = (call, n * model.steps)
+    return calls
+
+
 def build(n: int, steps: int, hlo: bool):
     """{(rung, side): (call(k), aircraft-steps per call)}, HLO counts per jaxflight rung, compile times."""
     import jax
@@ -258,6 +293,8 @@ def main(argv=None) -> int:
     ap.add_argument("--steps", type=int, default=500, help="steps per call (default 500)")
     ap.add_argument("--rounds", type=int, default=3)
     ap.add_argument("--hlo", action="store_true", help="count the kernels of each jaxflight rung's step loop")
+    ap.add_argument("--holds", action="store_true",
+                    help="also time the full lane with control_rate = 50 Hz, coefficient_rate = 10 Hz, and both")
     ap.add_argument("--out", default=str(ROOT / "benchmarks" / "results" / "feature_costs.json"))
     args = ap.parse_args(argv)
     from jaxflight.core.compilation import configure_xla
@@ -267,6 +304,8 @@ def main(argv=None) -> int:
 
     load_before = timing.load_average()
     calls, counts, compile_s = build(args.n, args.steps, args.hlo)
+    if args.holds:
+        calls.update(build_holds(args.n, args.steps))
     rates = gate.interleaved_rates({f"{r} | {s}": c for (r, s), c in calls.items()}, rounds=args.rounds)
     best = {tuple(k.split(" | ")): max(v) for k, v in rates.items()}
     rows, prev = [], {}
@@ -297,7 +336,15 @@ def main(argv=None) -> int:
         print(f"{r['rung']:20s} {fmt(r['jaxflight_M_steps_per_s']):>8s} {fmt(r['C_M_steps_per_s']):>8s} "
               f"{fmt(r['jaxflight_over_C']):>6s} {fmt(r['jaxflight_marginal_ns'], '{:.1f}'):>8s} "
               f"{fmt(r['C_marginal_ns'], '{:.1f}'):>8s} {fmt(r['marginal_ratio']):>6s}  {r['hlo'] or ''}")
-    out = {"benchmark": "feature_costs", "command": "python benchmarks/feature_costs.py " + " ".join(
+    holds = {}
+    for row in HOLDS if args.holds else ():
+        rate = best[row, "jaxflight"]
+        holds[row] = {"M_steps_per_s": rate / 1e6, "ns": 1e9 / rate,
+                      "over_every_step": rate / best["+ statistics", "jaxflight"],
+                      "over_C_lane": rate / best["+ events", "C"]}
+        print(f"{row:36s} {rate / 1e6:8.2f} M/s  {holds[row]['over_every_step']:.3f} x every step  "
+              f"{holds[row]['over_C_lane']:.3f} x the C lane")
+    out = {"benchmark": "feature_costs", "holds": holds, "command": "python benchmarks/feature_costs.py " + " ".join(
         sys.argv[1:] if argv is None else argv), "N": args.n, "steps": args.steps, "rounds": args.rounds,
         "rows": rows, "rates": {" | ".join(k): v for k, v in best.items()}, "compile_s": compile_s,
         "machine": timing.machine_info(), "load_average": [load_before, timing.load_average()]}
