@@ -75,3 +75,16 @@ __all__ = ["ACMI_ANGLE_ATOL_DEG", "ACMI_DECIMALS", "ACMI_POSITION_ATOL_M", "CODE
            "F32_IDENTITY", "F32_SHORT_CHAIN", "F64_IDENTITY", "F64_JACOBIAN_MODES", "F64_REORDERED", "F64_SHORT_CHAIN",
            "FINITE_DIFFERENCE_ATOL", "FINITE_DIFFERENCE_RTOL", "FIT_PREDICTION_ATOL", "RTOL", "ROUNDOFF",
            "SIX_DIGITS_ATOL", "tol"]
+
+# --- lifting-line factors per loading (tests/test_lifting_line.py) ------------------------------
+
+#: Roll damping C_lp of a strip wing against lifting-line theory or a vortex lattice (issue 22: 15 %).
+ROLL_DAMPING_RTOL = 0.15
+#: A wing's strips against the integrals over its span (trapezoid rule, 20001 points per strip;
+#: the elliptic chord's square-root tip makes the largest error).
+STRIP_QUADRATURE_RTOL = 1e-5
+#: The element rule's derivative against JAX's derivative of the plain formulas, float64
+#: (tests/test_gradients.py's RULE_TOL).
+ELEMENT_RULE_RTOL, ELEMENT_RULE_ATOL = 1e-9, 1e-8
+
+__all__ += ["ELEMENT_RULE_ATOL", "ELEMENT_RULE_RTOL", "ROLL_DAMPING_RTOL", "STRIP_QUADRATURE_RTOL"]

@@ -87,6 +87,13 @@ class Aircraft:
         element's (chord, normal) plane, atan2(-v.n, v.c); "seed": the seed's
         asin(d.n) with d = -v/|v| the drag direction (the two differ as soon
         as there is spanwise flow, e.g. in sideslip).
+      mirror: None (every finite-wing element uses the symmetric
+        lifting-line factor for any loading: the seed's plane, the gate), or
+        per element the index of its mirror partner (port / starboard panel
+        of the same surface; -1: none), whose loading is split into a
+        symmetric and an antisymmetric part (``jaxflight.core.tables``, module
+        doc). Found from the geometry by ``mirror_partners`` or given in the
+        aircraft file; symmetric (mirror[mirror[e]] == e).
     """
 
     element_mass: jnp.ndarray
@@ -116,6 +123,7 @@ class Aircraft:
     element_names: tuple = static_field(default=())
     angle_of_attack: str = static_field(default="flow_plane")
     control_pattern: tuple | None = static_field(default=None)
+    mirror: tuple | None = static_field(default=None)
 
     def __post_init__(self):
         # Recomputed whenever both mixes are concrete (E, 4) arrays; kept as given otherwise
@@ -170,6 +178,42 @@ def control_pattern(incidence_mix, deflection_mix):
     if mixes[0].ndim != 2 or mixes[0].shape != mixes[1].shape:
         return None
     return tuple(tuple(tuple(int(j) for j in np.flatnonzero(mix[e])) for mix in mixes) for e in range(len(mixes[0])))
+
+
+def mirror_partners(element_position, incidence, dihedral, area, tables: TableArrays, *, tolerance=1e-9) -> tuple:
+    """Each finite-wing element's mirror image in the plane y = 0, found from the geometry (host side).
+
+    Elements e and j are partners when j is e reflected in the aircraft's
+    plane of symmetry: position (x, -y, z) with y != 0, dihedral -dihedral,
+    the same incidence and area, the same table (all its rows) and the same
+    aspect ratio > 0 and span efficiency, each to ``tolerance`` (relative to
+    the largest |value| of that quantity). An element with no such image, or
+    with more than one, has none.
+
+    Args:
+      element_position: (E, 3) design frame [m]; incidence, dihedral, area: (E,);
+      tables: the elements' ``TableArrays``.
+    Returns:
+      tuple of E ints: the partner's index, -1 for none.
+    """
+    pos = np.asarray(element_position, np.float64)
+    inc, dih, area = (np.asarray(x, np.float64) for x in (incidence, dihedral, area))
+    rows = np.concatenate([np.asarray(tables.knots, np.float64), np.asarray(tables.cl, np.float64).reshape(len(pos), -1),
+                           np.asarray(tables.cd, np.float64).reshape(len(pos), -1)], axis=1)
+    ar, eff = np.asarray(tables.aspect_ratio, np.float64), np.asarray(tables.span_efficiency, np.float64)
+
+    def close(a, b, scale):
+        return np.all(np.abs(a - b) <= tolerance * max(float(np.max(np.abs(scale))), 1.0))
+
+    out = []
+    for e in range(len(pos)):
+        image = pos[e] * np.array([1.0, -1.0, 1.0])
+        found = [j for j in range(len(pos)) if j != e and ar[e] > 0.0 and abs(pos[e, 1]) > 0.0
+                 and close(pos[j], image, pos) and close(dih[j], -dih[e], dih) and close(inc[j], inc[e], inc)
+                 and close(area[j], area[e], area) and close(rows[j], rows[e], rows)
+                 and ar[j] == ar[e] and eff[j] == eff[e]]
+        out.append(found[0] if len(found) == 1 else -1)
+    return tuple(j if j >= 0 and out[j] == e else -1 for e, j in enumerate(out))
 
 
 def element_axes(incidence, dihedral):

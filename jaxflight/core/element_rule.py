@@ -17,6 +17,7 @@ from jax.custom_derivatives import SymbolicZero
 
 from jaxflight.core import vecmath as m
 from jaxflight.core.element_sums import (
+    partner_loadings,
     per_element,
     sum_over_elements,
     unrolled_element_sum,
@@ -30,6 +31,8 @@ from jaxflight.core.elements import (
     element_arms,
     element_axes_in,
     element_kinematics,
+    loading_of,
+    partner_order,
     vectorisable,
 )
 
@@ -133,7 +136,7 @@ def _vectorisable_tangent(params: ElementParams, t_params: ElementParams) -> Ele
     return t_params.replace(**{f: stack(f, getattr(params, f), getattr(t_params, f)) for f in DISPERSION_FIELDS})
 
 
-def _local_jacobian(el: ElementParams, condition):
+def _local_jacobian(el: ElementParams, condition, partner=None):
     """One element: its force and angle, and their derivatives along each local direction.
 
     Local directions: the three components of the element's air velocity,
@@ -155,46 +158,66 @@ def _local_jacobian(el: ElementParams, condition):
 
     Returns (f 3-tuple, alpha, stall, columns): columns is a list of
     (df 3-tuple, dalpha) in the order v_x, v_y, v_z, turn, deflection, density.
+
+    With a mirror partner (``partner``: () the partner's loading, held
+    fixed; ``jaxflight.core.tables``) each column also carries d(loading)
+    of this element's own ``loading_of`` (what its partner reads), and a
+    seventh column is the derivative with respect to ``partner``: each
+    column (df 3-tuple, dalpha, dloading). The turn identity holds with the
+    partner's loading fixed (a scalar, not turned), and the loading's turn
+    derivative is its angle's (alpha0 depends on the deflection only).
     """
     v_air, omega, surfaces, density = condition
     v, turn, deflection = element_kinematics(el, v_air, omega, surfaces)
     dtype = jnp.result_type(*v, turn, density)
     unit = jnp.ones((), dtype)
+    paired = partner is not None
     inputs = [*v, jnp.asarray(turn, dtype), jnp.asarray(deflection, dtype)]
+    if paired:
+        inputs.append(jnp.asarray(partner, dtype))
 
     def at_unit_density(k, x):
-        f, alpha, _ = element_aero(el, *_with(inputs, k, x), unit)
-        return f, alpha
+        v_k, turn_k, deflection_k, partner_k = _with(inputs, k, x)
+        f, alpha, _ = element_aero(el, v_k, turn_k, deflection_k, unit, partner_k)
+        return (f, alpha, loading_of(el, alpha, deflection_k)) if paired else (f, alpha)
 
-    def column(k):  # d(f, alpha)/d inputs[k] at the actual density
-        df, d_alpha = jax.jvp(functools.partial(at_unit_density, k), (inputs[k],), (jnp.ones_like(inputs[k]),))[1]
-        return m.scale(density, df), d_alpha
+    def column(k):  # d(f, alpha[, loading])/d inputs[k] at the actual density
+        d = jax.jvp(functools.partial(at_unit_density, k), (inputs[k],), (jnp.ones_like(inputs[k]),))[1]
+        return (m.scale(density, d[0]), *d[1:])
 
-    f1, alpha, stall = element_aero(el, tuple(inputs[:3]), inputs[3], inputs[4], unit)
+    v0, turn0, deflection0, partner0 = _with(inputs, 0, inputs[0])
+    f1, alpha, stall = element_aero(el, v0, turn0, deflection0, unit, partner0)
     f = m.scale(density, f1)
     dv = [column(k) for k in range(3)]
     axis = m.cross(m.unstack(el.normal0), m.unstack(el.chord0))
     w = m.cross(axis, v)  # the rate of the element's air velocity, in its own axes, as the element turns
+    d_alpha_turn = -sum(dv[k][1] * w[k] for k in range(3))
     d_turn = (tuple(a_f - sum(dv[k][0][i] * w[k] for k in range(3)) for i, a_f in enumerate(m.cross(axis, f))),
-              -sum(dv[k][1] * w[k] for k in range(3)))
-    return f, alpha, stall, [*dv, d_turn, column(4), (f1, jnp.zeros_like(alpha))]
+              d_alpha_turn)
+    zero = jnp.zeros_like(alpha)
+    if not paired:
+        return f, alpha, stall, [*dv, d_turn, column(4), (f1, zero)]
+    return f, alpha, stall, [*dv, (*d_turn, d_alpha_turn), column(4), (f1, zero, zero), column(5)]
 
 
 def _with(inputs, k, x):
-    """(v 3-tuple, turn, deflection) from ``inputs`` with entry k replaced by x."""
+    """(v 3-tuple, turn, deflection, partner loading or None) from ``inputs`` with entry k replaced by x."""
     x_all = [*inputs[:k], x, *inputs[k + 1:]]
-    return tuple(x_all[:3]), x_all[3], x_all[4]
+    return tuple(x_all[:3]), x_all[3], x_all[4], (x_all[5] if len(x_all) > 5 else None)
 
 
 @jax.jit
-def _element_jacobians(params: ElementParams, condition):
+def _element_jacobians(params: ElementParams, condition, partner=None):
     """``_local_jacobian`` of every element ((E,) arrays; ``params`` from ``vectorisable``).
 
+    ``partner``: (E,) the loadings the elements read as their partners'
+    (``element_sums.partner_loadings``), or None without mirror pairs.
     Jitted so that its jaxpr is traced once per shape and reused by every
     trace of the rule: a scan's JVP traces its body twice (its fixed point on
     which carries have tangents), and the rule's tracing is most of a gradient's.
     """
-    return jax.vmap(_local_jacobian, in_axes=(element_axes_in(params), None))(params, condition)
+    axes = (element_axes_in(params), None, None if partner is None else 0)
+    return jax.vmap(_local_jacobian, in_axes=axes)(params, condition, partner)
 
 
 @jax.jit
@@ -220,12 +243,15 @@ def _condition_jvp(params: ElementParams, condition, force0, condition_t, t_f0):
     """
     num = params.area.shape[0]
     params = vectorisable(params)
-    f, alpha, stall, columns = _element_jacobians(params, condition)
+    partner = partner_loadings(params, per_element(condition, params))
+    f, alpha, stall, columns = _element_jacobians(params, condition, partner)
     dtype = jnp.result_type(*f)
     # every per-element value in one kernel (the Jacobian is read by the tangent below)
-    flat = m.materialize(*[*f, alpha, stall.astype(dtype)] + [c for df, da in columns for c in (*df, da)])
+    flat = m.materialize(*[*f, alpha, stall.astype(dtype)] + [c for df, *da in columns for c in (*df, *da)])
     f, alpha, stall = flat[0:3], flat[3], flat[4]
-    dv_x, dv_y, dv_z, dturn, ddefl, drho = [(flat[5 + 4 * k:8 + 4 * k], flat[8 + 4 * k]) for k in range(6)]
+    width = 4 if partner is None else 5  # per column: df (3), dalpha[, dloading]
+    cols = [(flat[5 + width * k:8 + width * k], *flat[8 + width * k:5 + width * (k + 1)]) for k in range(len(columns))]
+    dv_x, dv_y, dv_z, dturn, ddefl, drho = cols[:6]
 
     # The value is the unrolled kernel's: the forward pass of a gradient runs at the speed of the
     # plain step (the vectorised value cost 31 against 7.5 us per step at N = 256). With the
@@ -249,6 +275,10 @@ def _condition_jvp(params: ElementParams, condition, force0, condition_t, t_f0):
     d_turn = sum(params.incidence_mix[:, j] * ds[j] for j in range(len(ds)))
     d_defl = sum(params.deflection_mix[:, j] * ds[j] for j in range(len(ds)))
     local_t = [(dv_x, dve[0]), (dv_y, dve[1]), (dv_z, dve[2]), (dturn, d_turn), (ddefl, d_defl), (drho, t_e[10])]
+    if partner is not None:
+        # the partner's loading moves with the partner's own local flow: its tangent, reordered
+        d_loading = sum(col[2] * t for col, t in local_t)
+        local_t.append((cols[6], jnp.stack([d_loading[j] for j in partner_order(params)])))
     d_f = tuple(sum(col[0][c] * t for col, t in local_t) for c in range(3))
     d_alpha = sum(col[1] * t for col, t in local_t)
     d_sums = sum_over_elements(*d_f, *m.cross(r, d_f))

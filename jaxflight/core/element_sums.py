@@ -14,7 +14,15 @@ import jax
 import jax.numpy as jnp
 
 from jaxflight.core import vecmath as m
-from jaxflight.core.elements import ElementParams, element_axes_in, element_loads, element_view, vectorisable
+from jaxflight.core.elements import (
+    ElementParams,
+    element_axes_in,
+    element_loading,
+    element_loads,
+    element_view,
+    partner_order,
+    vectorisable,
+)
 
 # Elements per XLA kernel. Each group's partial sums (and angles, stall flag) are computed in
 # one kernel (``vecmath.materialize``; XLA drops outputs nobody uses). One kernel for all eight
@@ -31,13 +39,20 @@ def _materialize_loads(force, moment, stall, alphas):
 
 
 def unrolled_element_sum(params: ElementParams, v_air, omega, surfaces, density, force0):
-    """The element loop unrolled (E static), summed in element order, in kernels of 4 elements."""
+    """The element loop unrolled (E static), summed in element order, in kernels of 4 elements.
+
+    With mirror pairs (``params.mirror``) a paired element reads its partner's
+    ``element_loading`` (the partner's angle, computed once more here: XLA
+    shares it where it can); unpaired elements are computed as without pairs.
+    """
     num = params.area.shape[0]
     force, moment = force0, (0.0, 0.0, 0.0)
     stall = jnp.asarray(False)
     alphas = []
+    mirror = params.mirror or (-1,) * num
     for e in range(num):
-        f, mo, alpha, st = element_loads(element_view(params, e), v_air, omega, surfaces, density)
+        partner = None if mirror[e] < 0 else element_loading(element_view(params, mirror[e]), v_air, omega, surfaces)
+        f, mo, alpha, st = element_loads(element_view(params, e), v_air, omega, surfaces, density, partner)
         force, moment = m.add(force, f), m.add(moment, mo)
         stall = stall | st
         alphas.append(alpha)
@@ -67,9 +82,23 @@ def sum_over_elements(*arrays):
     return m.sum_along(0, *arrays)
 
 
+def partner_loadings(params: ElementParams, condition_e):
+    """(E,) the loading each element reads as its partner's (``partner_order``), or None without pairs.
+
+    ``params`` from ``vectorisable``; ``condition_e`` the condition broadcast
+    over the elements (``per_element``; its density is not read).
+    """
+    if params.mirror is None:
+        return None
+    own = jax.vmap(element_loading, in_axes=(element_axes_in(params), 0, 0, 0))(params, *condition_e[:3])
+    return jnp.stack([own[j] for j in partner_order(params)])
+
+
 def vectorised_sums(params: ElementParams, condition_e, force0):
     params = vectorisable(params)
-    f, mo, alpha, st = jax.vmap(element_loads, in_axes=(element_axes_in(params), 0, 0, 0, 0))(params, *condition_e)
+    partner = partner_loadings(params, condition_e)
+    axes = (element_axes_in(params), 0, 0, 0, 0, None if partner is None else 0)
+    f, mo, alpha, st = jax.vmap(element_loads, in_axes=axes)(params, *condition_e, partner)
     # Per-element results computed in one kernel, which the sums over the elements read (else
     # each of the six sums recomputes all the per-element aerodynamics).
     dtype = jnp.result_type(*f)

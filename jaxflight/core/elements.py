@@ -38,7 +38,7 @@ from jaxflight.core import vecmath as m
 from jaxflight.core.aircraft import Aircraft
 from jaxflight.core.dispersion import Dispersion, element_entry
 from jaxflight.core.pytree import pytree_dataclass, static_field
-from jaxflight.core.tables import TableArrays, coefficients, lifting_line_terms
+from jaxflight.core.tables import TableArrays, coefficients, lifting_line_terms, loading_angle
 
 _RAD2DEG = 180.0 / math.pi
 _TINY_SPEED2 = 1e-12  # [m^2/s^2] below this an element feels no air
@@ -86,6 +86,11 @@ class ElementParams:
         turns skips its axis rotation (a cos and a sin per lane), one without
         a flap its table blend. The same numbers as the full mix (the
         skipped terms are exact zeros).
+      mirror (static): ``Aircraft.mirror`` (E partner indices, -1 none) or
+        None. With pairs, each element's coefficients read its partner's
+        ``element_loading`` (lifting-line factors per loading,
+        ``jaxflight.core.tables``); the kernels compute it. One element's
+        view: None.
     """
 
     r: jax.Array
@@ -107,6 +112,7 @@ class ElementParams:
     seed_angle: bool = static_field(default=False)
     kernel: str = static_field(default="unrolled")
     control_terms: Any = static_field(default=None)
+    mirror: Any = static_field(default=None)
 
 
 #: ``ElementParams`` fields holding a lane's per-element dispersion.
@@ -129,7 +135,7 @@ def element_params(aircraft: Aircraft, dispersion: Dispersion | None = None, ker
                          deflection_mix=aircraft.deflection_mix, area=aircraft.area, table=aircraft.tables,
                          stall_alpha=aircraft.stall_alpha, stall_check=aircraft.stall_check,
                          lifting_line=lifting_line_terms(aircraft.tables), seed_angle=aircraft.angle_of_attack == "seed", kernel=kernel,
-                         control_terms=aircraft.control_pattern, **disp)
+                         control_terms=aircraft.control_pattern, mirror=aircraft.mirror, **disp)
 
 
 def element_view(params: ElementParams, e: int) -> ElementParams:
@@ -141,7 +147,17 @@ def element_view(params: ElementParams, e: int) -> ElementParams:
     nominal = {f: jax.tree_util.tree_map(lambda x: x[e], getattr(params, f)) for f in _NOMINAL_FIELDS}
     terms = None if params.control_terms is None else params.control_terms[e]
     return params.replace(**nominal, **{f: element_entry(getattr(params, f), f, e) for f in DISPERSION_FIELDS},
-                          control_terms=terms)
+                          control_terms=terms, mirror=None)
+
+
+def partner_order(params: ElementParams) -> tuple:
+    """Per element the index whose loading it reads as its partner's: the mirror partner, or itself.
+
+    Reading its own loading gives an unpaired element today's coefficients
+    to the last bit (``tables.coefficients``), so the vectorised formulation
+    treats every element alike. Requires ``params.mirror``.
+    """
+    return tuple(e if j < 0 else j for e, j in enumerate(params.mirror))
 
 
 def vectorisable(params: ElementParams) -> ElementParams:
@@ -205,7 +221,7 @@ def _mixed(mix, controls, surfaces, empty):
     return total
 
 
-def element_aero(el: ElementParams, v: m.Vec, turn, deflection, density):
+def element_aero(el: ElementParams, v: m.Vec, turn, deflection, density, partner_loading=None):
     """Aerodynamic force of ONE element from its local flow (the seed's method, steps 2-5).
 
     Args:
@@ -213,10 +229,47 @@ def element_aero(el: ElementParams, v: m.Vec, turn, deflection, density):
       v: 3-tuple, the element's air velocity, body frame [m/s].
       turn: () control rotation of the normal [rad], or None (no rotation); deflection: () flap deflection.
       density: () [kg/m^3].
+      partner_loading: () its mirror partner's ``element_loading`` [deg], or None (no partner).
     Returns:
       force: 3-tuple, body frame [N]; alpha: () angle of attack [deg];
       stall: () bool, stall-watched and beyond its critical angles.
     """
+    n, un, v2, alpha, sin_a, cos_a = _flow_angle(el, v, turn)
+    cl, cd = coefficients(alpha, sin_a, cos_a, deflection, el.table, cl_scale=el.cl_scale,
+                          cl_offset=el.cl_offset, cd_scale=el.cd_scale, cd_offset=el.cd_offset,
+                          lifting_line=el.lifting_line, partner_loading=partner_loading)
+
+    has_v = v2 > _TINY_SPEED2
+    speed = jnp.where(has_v, v2 * m.rsqrt(jnp.where(has_v, v2, 1.0)), 0.0)
+    # |V^2 n - (v.n) v| = V * w with w^2 = V^2 - (v.n)^2; dividing by w makes its length V.
+    w2 = v2 - un * un
+    has_w = w2 > _TINY_SPEED2
+    inv_w = jnp.where(has_w, m.rsqrt(jnp.where(has_w, w2, 1.0)), 0.0)
+    half_rho_s_v = 0.5 * density * el.area * speed
+    lift_scale = half_rho_s_v * cl * inv_w
+    drag_scale = half_rho_s_v * cd
+    f = tuple(lift_scale * (v2 * n[i] - un * v[i]) - drag_scale * v[i] for i in range(3))
+
+    lo, hi = el.stall_alpha[0], el.stall_alpha[1]
+    beyond = (alpha > hi) | (alpha < lo)
+    stall = (el.stall_check > 0.5) & beyond & (speed > 0.0)
+    return f, alpha, stall
+
+
+def loading_of(el: ElementParams, alpha, deflection):
+    """``tables.loading_angle`` of ONE element at its angle ``alpha`` [deg] and flap deflection: alpha - alpha0 [deg]."""
+    return loading_angle(alpha, deflection, el.table, cl_scale=el.cl_scale, cl_offset=el.cl_offset,
+                         lifting_line=el.lifting_line)
+
+
+def element_loading(el: ElementParams, v_air: m.Vec, omega: m.Vec, surfaces: tuple):
+    """What ONE element's mirror partner reads of it: its angle from its zero-lift angle, alpha - alpha0 [deg]."""
+    v, turn, deflection = element_kinematics(el, v_air, omega, surfaces)
+    return loading_of(el, _flow_angle(el, v, turn)[3], deflection)
+
+
+def _flow_angle(el: ElementParams, v: m.Vec, turn):
+    """Normal n (3-tuple), v.n, |v|^2, the angle of attack [deg] and its sine and cosine (steps 2-3)."""
     n0, c0 = m.unstack(el.normal0), m.unstack(el.chord0)
     n, c = n0, c0
     if turn is not None:  # None: no rotation (cos 0 = 1, sin 0 = 0 exactly)
@@ -247,29 +300,10 @@ def element_aero(el: ElementParams, v: m.Vec, turn, deflection, density):
     sin_dir, cos_dir = -un_s * inv_plane, jnp.where(nonzero, uc_s * inv_plane, 1.0)
     alpha = m.unit_angle(sin_dir, cos_dir, -flow_n, flow_c) * _RAD2DEG
     sin_a, cos_a = jnp.where(has_plane, sin_dir, 0.0), jnp.where(has_plane, cos_dir, 1.0)
-
-    cl, cd = coefficients(alpha, sin_a, cos_a, deflection, el.table, cl_scale=el.cl_scale,
-                          cl_offset=el.cl_offset, cd_scale=el.cd_scale, cd_offset=el.cd_offset,
-                          lifting_line=el.lifting_line)
-
-    has_v = v2 > _TINY_SPEED2
-    speed = jnp.where(has_v, v2 * m.rsqrt(jnp.where(has_v, v2, 1.0)), 0.0)
-    # |V^2 n - (v.n) v| = V * w with w^2 = V^2 - (v.n)^2; dividing by w makes its length V.
-    w2 = v2 - un * un
-    has_w = w2 > _TINY_SPEED2
-    inv_w = jnp.where(has_w, m.rsqrt(jnp.where(has_w, w2, 1.0)), 0.0)
-    half_rho_s_v = 0.5 * density * el.area * speed
-    lift_scale = half_rho_s_v * cl * inv_w
-    drag_scale = half_rho_s_v * cd
-    f = tuple(lift_scale * (v2 * n[i] - un * v[i]) - drag_scale * v[i] for i in range(3))
-
-    lo, hi = el.stall_alpha[0], el.stall_alpha[1]
-    beyond = (alpha > hi) | (alpha < lo)
-    stall = (el.stall_check > 0.5) & beyond & (speed > 0.0)
-    return f, alpha, stall
+    return n, un, v2, alpha, sin_a, cos_a
 
 
-def element_loads(el: ElementParams, v_air: m.Vec, omega: m.Vec, surfaces: tuple, density):
+def element_loads(el: ElementParams, v_air: m.Vec, omega: m.Vec, surfaces: tuple, density, partner_loading=None):
     """Force and moment of ONE element (the seed's per-element method; see the module docstring).
 
     Args:
@@ -278,12 +312,13 @@ def element_loads(el: ElementParams, v_air: m.Vec, omega: m.Vec, surfaces: tuple
       omega: body angular velocity, 3-tuple [rad/s].
       surfaces: clipped (aileron, elevator, rudder, flap), 4-tuple.
       density: () air density [kg/m^3].
+      partner_loading: () its mirror partner's ``element_loading`` [deg], or None (no partner).
     Returns:
       force: 3-tuple, body frame [N]; moment: 3-tuple about the CG [N m];
       alpha: () angle of attack [deg]; stall: () bool, stall-watched and beyond
       its critical angles.
     """
     v, turn, deflection = element_kinematics(el, v_air, omega, surfaces)
-    f, alpha, stall = element_aero(el, v, turn, deflection, density)
+    f, alpha, stall = element_aero(el, v, turn, deflection, density, partner_loading)
     return f, m.cross(element_arms(el), f), alpha, stall
 

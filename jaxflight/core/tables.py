@@ -49,6 +49,42 @@ kept. Beyond the table (flat plate) nothing changes: the blend weight is
 measured in alpha_eff, the plate's coefficients use the geometric angle.
 AR = 0 leaves the section coefficients as they are (the seed's model,
 exactly: k = 1 and C_D,i = 0).
+
+Lifting-line factors per loading (mirror pairs). The factor k above is
+lifting-line theory's for a *symmetric* loading (the wing's own angle of
+attack, the flaps). A rolling wing is loaded antisymmetrically, and there
+the trailing vorticity of the two halves induces less: for an elliptic
+planform the antisymmetric mode sin 2 theta of Glauert's Fourier series
+solves the monoplane equation with the factor
+
+    k_a = 1 / (1 + 2 a0 / (pi e AR))
+
+(Anderson, sec. 5.3.2, general lift distribution: with c = c0 sin theta the
+equation decouples, A_n (1 + n a0 / (pi AR)) = a0 alpha_n / (pi AR), n = 1 for
+a uniform angle, n = 2 for one linear in the span; e = 1 there). Strip theory
+with k for every loading over-damps roll by k / k_a = (1 + 2 a0 / (pi e AR))
+/ (1 + a0 / (pi e AR)) (about 1.25 at AR 6-8). So elements come in mirror pairs (port and
+starboard panels of one surface; ``Aircraft.mirror``, static): each pair's
+angle changes from the zero-lift angle, Delta = alpha - alpha0 (per element,
+its own alpha0 at its own flap deflection), split into a symmetric part
+s = (Delta + Delta_partner) / 2 and an antisymmetric one
+d = (Delta - Delta_partner) / 2 (roll rate, aileron, sideslip with dihedral),
+and
+
+    alpha_eff = alpha0 + k s + k_a d
+
+(``coefficients(..., partner_loading=Delta_partner)``). A symmetric loading
+(d = 0) reads exactly today's alpha_eff, so the lift slope C_L,alpha and the
+trim stay the symmetric lifting line's; an element without a partner keeps
+k for everything. Why pairs, not a per-element roll correction: the split is
+the lifting line's own modal split, needs no rate or control to be singled
+out (an aileron's increment, a roll rate's and a sideslip's antisymmetric
+share all get k_a), and costs nothing where there are no pairs.
+Limits: uniform k and k_a are exact for the elliptic planform only; on a
+rectangular wing strip theory keeps the tips fully loaded, and C_lp comes out
+about 13 % above Glauert's lifting-line solution for that planform at AR 6
+(5 % for taper 0.5), against 44 % with k alone (tests/test_lifting_line.py).
+Symmetric tables (given against |alpha|) are split in the signed angle.
 """
 
 from __future__ import annotations
@@ -363,7 +399,7 @@ def lifting_line_terms(table: TableArrays):
     return a0_deg, induced, jnp.stack(cl_ref, axis=-1)
 
 
-def lifting_line_row(table: TableArrays, down, up, cl_scale=None, cl_offset=None, terms=None):
+def lifting_line_row(table: TableArrays, down, up, cl_scale=None, cl_offset=None, terms=None, antisymmetric=False):
     """Lifting-line quantities of one element at flap deflection (down, up) (see the module doc).
 
     Args:
@@ -374,10 +410,13 @@ def lifting_line_row(table: TableArrays, down, up, cl_scale=None, cl_offset=None
         angle are those of the changed table, so that a dispersion applied in
         the step equals the same dispersion baked into the table.
       terms: ``lifting_line_terms(table)`` if already computed, or None.
+      antisymmetric: also return 1 - k_a, k_a = 1 / (1 + 2 a0 / (pi e AR)), the
+        factor of an antisymmetric loading (module doc), as a fourth entry.
     Returns:
       (one_minus_k, alpha0_deg, induced): 1 - k with k = 1 / (1 + a0 / (pi e AR));
       the zero-lift angle at this deflection [deg]; 1 / (pi e AR) (0 without
-      a finite wing, and then 1 - k = 0 exactly).
+      a finite wing, and then 1 - k = 0 exactly); with ``antisymmetric``,
+      (one_minus_k, alpha0_deg, induced, one_minus_k_a).
     """
     a0_table, induced, cl_rows = lifting_line_terms(table) if terms is None else terms
     x_ref = table.zero_lift_alpha
@@ -387,7 +426,22 @@ def lifting_line_row(table: TableArrays, down, up, cl_scale=None, cl_offset=None
     sloped = a0_deg > 0.0
     alpha0 = x_ref - jnp.where(sloped, cl_ref / jnp.where(sloped, a0_deg, 1.0), 0.0)
     alpha0 = (1.0 - table.symmetric) * alpha0
+    if antisymmetric:
+        one_minus_k_a = 1.0 - 1.0 / (1.0 + 2.0 * a0_deg * _DEG_PER_RAD * induced)
+        return one_minus_k, alpha0, induced, one_minus_k_a
     return one_minus_k, alpha0, induced
+
+
+def loading_angle(alpha_deg, deflection, table: TableArrays, *, cl_scale=None, cl_offset=None, lifting_line=None):
+    """Delta = alpha - alpha0 [deg]: one element's angle from its zero-lift angle at its deflection.
+
+    What an element's mirror partner reads of it (``coefficients``'
+    ``partner_loading``; module doc). Signed, also for symmetric tables
+    (there alpha0 = 0). Arguments as ``coefficients``'.
+    """
+    d = m.clip(deflection, -1.0, 1.0)
+    _, alpha0, _ = lifting_line_row(table, m.maximum(d, 0.0), m.maximum(-d, 0.0), cl_scale, cl_offset, lifting_line)
+    return alpha_deg - alpha0
 
 
 def element_coefficients(alpha_deg, sin_alpha, cos_alpha, deflection, table: TableArrays, e: int, *,
@@ -398,7 +452,7 @@ def element_coefficients(alpha_deg, sin_alpha, cos_alpha, deflection, table: Tab
 
 
 def coefficients(alpha_deg, sin_alpha, cos_alpha, deflection, table: TableArrays, *, cl_scale=None, cl_offset=None,
-                 cd_scale=None, cd_offset=None, lifting_line=None):
+                 cd_scale=None, cd_offset=None, lifting_line=None, partner_loading=None):
     """C_L and C_D of one element at one angle of attack and deflection.
 
     Args:
@@ -412,20 +466,34 @@ def coefficients(alpha_deg, sin_alpha, cos_alpha, deflection, table: TableArrays
         table values (``jaxflight.core.dispersion``), or None: the lookup
         becomes s * lookup + o, which is the lookup of the table s * values + o.
       lifting_line: ``lifting_line_terms(table)`` if already computed, or None.
+      partner_loading: () the mirror partner's ``loading_angle`` [deg], or
+        None (no partner: the symmetric factor k for every loading). With a
+        partner the loading is split into its symmetric and antisymmetric
+        parts, read with k and k_a (module doc); equal to the partner's own
+        angle, it gives the unpaired result to the last bit.
     Returns:
       (cl, cd): two () arrays.
     """
     knots = table.knots
     symmetric = table.symmetric
-    x = alpha_deg + symmetric * (jnp.abs(alpha_deg) - alpha_deg)
-    odd_sign = 1.0 + symmetric * (jnp.where(alpha_deg < 0.0, -1.0, 1.0) - 1.0)
-
     d = m.clip(deflection, -1.0, 1.0)
     down = m.maximum(d, 0.0)
     up = m.maximum(-d, 0.0)
-    # finite wing: the table is read at the effective angle (a no-op without one: 1 - k = 0)
-    one_minus_k, alpha0, induced = lifting_line_row(table, down, up, cl_scale, cl_offset, lifting_line)
-    x = x - one_minus_k * (x - alpha0)
+    if partner_loading is None:
+        x = alpha_deg + symmetric * (jnp.abs(alpha_deg) - alpha_deg)
+        odd_sign = 1.0 + symmetric * (jnp.where(alpha_deg < 0.0, -1.0, 1.0) - 1.0)
+        # finite wing: the table is read at the effective angle (a no-op without one: 1 - k = 0)
+        one_minus_k, alpha0, induced = lifting_line_row(table, down, up, cl_scale, cl_offset, lifting_line)
+        x = x - one_minus_k * (x - alpha0)
+    else:
+        # a mirror pair: the symmetric part with k, the antisymmetric with k_a, in the signed angle
+        one_minus_k, alpha0, induced, one_minus_k_a = lifting_line_row(table, down, up, cl_scale, cl_offset,
+                                                                       lifting_line, antisymmetric=True)
+        delta = alpha_deg - alpha0
+        alpha_eff = alpha_deg - one_minus_k * (0.5 * (delta + partner_loading)) \
+            - one_minus_k_a * (0.5 * (delta - partner_loading))
+        x = alpha_eff + symmetric * (jnp.abs(alpha_eff) - alpha_eff)
+        odd_sign = 1.0 + symmetric * (jnp.where(alpha_eff < 0.0, -1.0, 1.0) - 1.0)
 
     xc = m.clip(x, table.alpha_min, table.alpha_max)
     cl_t = _scaled(_blended_lookup(xc, down, up, knots, table.cl), cl_scale, cl_offset) * odd_sign

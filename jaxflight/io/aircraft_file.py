@@ -15,6 +15,9 @@ Format (see ``jaxflight/data/bourg.toml`` for a full example)::
       power = "hp"     # optional: W (default) | kW | hp, for propulsion.power
     [aerodynamics]     # optional
     angle_of_attack = "flow_plane"  # or "seed": the seed's asin(d . n) (jaxflight.core.aero)
+    lifting_line = "per_loading"    # or "symmetric": finite-wing factor k for every loading (the
+                                    #   seed's plane, the C reference); per_loading: mirror pairs
+                                    #   read roll / aileron loading with k_a (jaxflight.core.tables)
     [propulsion]       # one engine or both (their thrusts add)
     max_thrust = 3000.0           # the seed's constant-thrust engine (force unit)
     thrust_lapse = 1.0            # optional, thrust ~ (rho / rho_SL)^thrust_lapse (both engines)
@@ -42,6 +45,8 @@ Format (see ``jaxflight/data/bourg.toml`` for a full example)::
     stall_warning = true          # optional: watched by the stall flag
     aspect_ratio = 5.77           # optional: finite-wing coefficients (jaxflight.core.tables),
     span_efficiency = 0.85        #   AR of the whole surface (b^2 / S); e in (0, 1], default 1
+    mirror = "starboard aileron"  # optional: its mirror partner (lifting_line = "per_loading"; else
+                                  #   found from the geometry: Aircraft's mirror_partners)
     deflection = { aileron = 1.0 }        # optional: control -> flap deflection
     rotation = { rudder = -15.0 }         # optional: control -> incidence change (angle unit)
 """
@@ -55,7 +60,7 @@ from typing import Any
 
 import numpy as np
 
-from jaxflight.core.aircraft import ANGLE_OF_ATTACK_MODELS, CONTROL_AXES, Aircraft
+from jaxflight.core.aircraft import ANGLE_OF_ATTACK_MODELS, CONTROL_AXES, Aircraft, mirror_partners
 from jaxflight.core.tables import OUTSIDE_MODELS, CoefficientTable, lifting_line, stack_tables
 from jaxflight.io.fields import FieldChecker, FieldError
 
@@ -69,7 +74,9 @@ POWER_UNITS = {"W": 1.0, "kW": 1000.0, "hp": 745.69987158227022}  # mechanical h
 _TOP_FIELDS = {"name", "description", "units", "aerodynamics", "propulsion", "tables", "elements"}
 _UNIT_FIELDS = {"length": LENGTH_UNITS, "mass": MASS_UNITS, "force": FORCE_UNITS, "angle": ANGLE_UNITS}
 _OPTIONAL_UNIT_FIELDS = {"power": (POWER_UNITS, "W")}
-_AERODYNAMICS_FIELDS = {"angle_of_attack", "description"}
+_AERODYNAMICS_FIELDS = {"angle_of_attack", "lifting_line", "description"}
+#: ``[aerodynamics] lifting_line`` choices (``jaxflight.core.tables``: lifting-line factors per loading).
+LIFTING_LINE_MODELS = ("per_loading", "symmetric")
 _PROPULSION_FIELDS = {"max_thrust", "thrust_lapse", "power", "static_thrust", "propeller_efficiency",
                       "throttle_exponent", "propeller_exponent", "description"}
 _TABLE_FIELDS = {
@@ -79,7 +86,7 @@ _TABLE_FIELDS = {
 _ELEMENT_FIELDS = {
     "name", "mass", "position", "inertia", "incidence", "dihedral", "area", "table",
     "drag_coefficient", "stall_warning", "deflection", "rotation", "description", "aspect_ratio",
-    "span_efficiency",
+    "span_efficiency", "mirror",
 }
 
 
@@ -237,6 +244,10 @@ def _read_element(chk: FieldChecker, spec: dict, index: int, tables: dict, scale
         chk.fail(f"{where}span_efficiency", f"must be in (0, 1] (1: elliptic loading), got {efficiency}")
     cols["aspect_ratio"].append(aspect)
     cols["span_efficiency"].append(efficiency)
+    if "mirror" in spec and aspect <= 0.0:
+        chk.fail(f"{where}mirror", "only a finite-wing element (with aspect_ratio) has a mirror partner; "
+                 "add aspect_ratio or remove this")
+    cols["mirror"].append(chk.string(spec, "mirror", where, None) if "mirror" in spec else None)
     return name, table
 
 
@@ -258,6 +269,11 @@ def aircraft_from_dict(data: dict[str, Any], source: str = "<dict>") -> Aircraft
         chk.fail("aerodynamics.angle_of_attack",
                  f"must be one of {', '.join(ANGLE_OF_ATTACK_MODELS)}, got {angle_of_attack!r}")
 
+    lifting_line_model = chk.string(aero_spec, "lifting_line", "aerodynamics.", "per_loading")
+    if lifting_line_model not in LIFTING_LINE_MODELS:
+        chk.fail("aerodynamics.lifting_line",
+                 f"must be one of {', '.join(LIFTING_LINE_MODELS)}, got {lifting_line_model!r}")
+
     prop = chk.table(data, "propulsion", "")
     chk.known(prop, _PROPULSION_FIELDS, "propulsion.")
     engine = _read_propulsion(chk, prop, scale)
@@ -273,7 +289,7 @@ def aircraft_from_dict(data: dict[str, Any], source: str = "<dict>") -> Aircraft
 
     cols: dict[str, list] = {k: [] for k in (
         "mass", "position", "inertia", "incidence", "dihedral", "area", "deflection", "rotation", "stall",
-        "aspect_ratio", "span_efficiency")}
+        "aspect_ratio", "span_efficiency", "mirror")}
     element_tables, names = [], []
     for i, spec in enumerate(elements):
         name_i, table = _read_element(chk, spec, i, tables, scale, cols)
@@ -282,6 +298,7 @@ def aircraft_from_dict(data: dict[str, Any], source: str = "<dict>") -> Aircraft
 
     tables = stack_tables(element_tables, cols["aspect_ratio"], cols["span_efficiency"])
     stall_alpha = stall_angles(element_tables, tables)
+    mirror = _mirror(chk, lifting_line_model, names, cols, tables)
     aircraft = Aircraft(
         element_mass=np.array(cols["mass"]),
         element_position=np.stack(cols["position"]),
@@ -298,8 +315,38 @@ def aircraft_from_dict(data: dict[str, Any], source: str = "<dict>") -> Aircraft
         name=name,
         element_names=tuple(names),
         angle_of_attack=angle_of_attack,
+        mirror=mirror,
     )
     return _to_jax(aircraft).with_mass_properties()
+
+
+def _mirror(chk: FieldChecker, model: str, names: list, cols: dict, tables) -> tuple | None:
+    """``Aircraft.mirror``: None for ``lifting_line = "symmetric"``, else the pairs (given, or found)."""
+    given = cols["mirror"]
+    if model == "symmetric":
+        named = [i for i, g in enumerate(given) if g is not None]
+        if named:
+            chk.fail(f"elements[{named[0]}].mirror", 'pairs need [aerodynamics] lifting_line = "per_loading"; '
+                     "remove the mirror fields or that setting")
+        return None
+    found = list(mirror_partners(np.stack(cols["position"]), np.array(cols["incidence"]), np.array(cols["dihedral"]),
+                                 np.array(cols["area"]), tables))
+    for i, g in enumerate(given):
+        if g is None:
+            continue
+        where = f"elements[{i}].mirror"
+        if names.count(g) != 1 or g == names[i]:
+            chk.fail(where, f"must name one other element, got {g!r}")
+        j = names.index(g)
+        if given[j] != names[i] and given[j] is not None:
+            chk.fail(where, f"{g!r} names {given[j]!r} as its mirror; the pair must name each other")
+        if cols["aspect_ratio"][j] != cols["aspect_ratio"][i] or cols["span_efficiency"][j] != cols["span_efficiency"][i]:
+            chk.fail(where, f"{g!r} must have the same aspect_ratio and span_efficiency (one lifting surface)")
+        for k in (i, j):  # a given pair replaces what the geometry found for either element
+            if found[k] >= 0:
+                found[found[k]] = -1
+        found[i], found[j] = j, i
+    return tuple(found) if any(j >= 0 for j in found) else None  # no pairs: statically absent
 
 
 def stall_angles(element_tables, tables) -> np.ndarray:

@@ -78,8 +78,9 @@ def aircraft_to_toml(aircraft: Aircraft, *, name: str | None = None, description
     if description:
         out.append(f"description = {_str(description)}")
     out += ["", "[units]", 'length = "m"', 'mass = "kg"', 'force = "N"', 'angle = "deg"', 'power = "W"', ""]
-    if ac.angle_of_attack != "flow_plane":
-        out += ["[aerodynamics]", f"angle_of_attack = {_str(ac.angle_of_attack)}", ""]
+    lifting_line = "symmetric" if ac.mirror is None else "per_loading"
+    out += ["[aerodynamics]", f"angle_of_attack = {_str(ac.angle_of_attack)}",
+            f"lifting_line = {_str(lifting_line)}", ""]
     out += ["[propulsion]", f"max_thrust = {_num(ac.max_thrust)}", f"thrust_lapse = {_num(ac.thrust_lapse)}"]
     if float(ac.power) > 0.0:
         out += [f"power = {_num(ac.power)}", f"static_thrust = {_num(ac.static_thrust)}",
@@ -150,6 +151,8 @@ def aircraft_to_toml(aircraft: Aircraft, *, name: str | None = None, description
         if float(ac.tables.aspect_ratio[e]) > 0.0:
             out.append(f"aspect_ratio = {_num(ac.tables.aspect_ratio[e])}")
             out.append(f"span_efficiency = {_num(ac.tables.span_efficiency[e])}")
+            if ac.mirror is not None and ac.mirror[e] >= 0 and len(set(names)) == len(names):
+                out.append(f"mirror = {_str(names[ac.mirror[e]])}")
         for key, mix, scale in (("deflection", ac.deflection_mix, 1.0), ("rotation", ac.incidence_mix, _DEG)):
             row = np.asarray(mix[e], np.float64)
             items = [f"{CONTROL_AXES[j]} = {_num(row[j] * scale)}" for j in range(len(CONTROL_AXES)) if row[j] != 0]
