@@ -124,6 +124,10 @@ class Model:
 
 def model_from_aircraft(aircraft) -> Model:
     """A ``Model`` from a ``jaxflight.Aircraft``'s *input* fields (mass properties recomputed here)."""
+    if getattr(aircraft, "mirror", None) is not None:
+        raise NotImplementedError(
+            f"{aircraft.name}: mirror-paired lifting-line factors (aircraft.mirror) are not in the NumPy and C "
+            'references yet; load the aircraft with [aerodynamics] lifting_line = "symmetric" to compare')
     f = lambda x: np.asarray(x, np.float64)  # noqa: E731
     m_e = f(aircraft.element_mass)
     pos = f(aircraft.element_position)

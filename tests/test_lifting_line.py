@@ -196,8 +196,8 @@ def test_roll_damping_of_straight_wings_against_the_references(x64, kind, aspect
     is 29-44 % high against lifting line; except the rectangular AR 6 wing against the lattice
     (+18 %: strip theory keeps the tips fully loaded), checked within 20 %.
 
-    Measured (strip / reference - 1): lifting line +12.5 %, +10.6 %, +4.8 %; vortex lattice
-    +18 %, +14 %, +7 %.
+    Measured (strip / reference - 1; docs/aircraft_models.md): lifting line +12.8 %, +10.8 %, +5.1 %;
+    vortex lattice +17.9 %, +14.5 %, +7.0 % (k alone: +29 to +55 %).
     """
     span = 10.0
     chord, area = planform(kind, aspect_ratio, taper, span)
@@ -375,3 +375,22 @@ def test_c172_changes_only_by_its_roll_loading(x64):
     assert 0.0 > float(body(ac, *rolling)[3]) > float(body(before, *rolling)[3])
     aileron = (vec(50.0, 0.0, -4.0), vec(0.0, 0.0, 0.0), jf.Controls(throttle=0.6, aileron=0.3))
     assert 0.0 < float(body(ac, *aileron)[3]) < float(body(before, *aileron)[3])
+
+
+if __name__ == "__main__":  # the table of docs/aircraft_models.md: python tests/test_lifting_line.py
+    jax.config.update("jax_enable_x64", True)
+    print("| wing | reference | e | C_L,alpha | C_lp reference | C_lp pairs | C_lp k alone |")
+    print("|---|---|---|---|---|---|---|")
+    for kind, aspect_ratio, taper in [("elliptic", 6.0, 1.0), *WINGS]:
+        chord, area = planform(kind, aspect_ratio, taper)
+        for name, solve in (("lifting line", glauert), ("vortex lattice", vortex_lattice)):
+            if kind == "elliptic" and solve is vortex_lattice:
+                continue  # (zero chord at the tips)
+            cl_alpha, _ = solve(chord, 10.0, area, UNIFORM)
+            _, clp = solve(chord, 10.0, area, ROLL(10.0))
+            e = min(lift_slope_efficiency(cl_alpha, aspect_ratio), 1.0)
+            pairs = derivatives(*strip_wing(chord, 10.0, e), 10.0)
+            alone = derivatives(*strip_wing(chord, 10.0, e, lifting_line="symmetric"), 10.0)
+            print(f"| {kind} AR {aspect_ratio:g}" + (f" taper {taper:g}" if taper != 1.0 else "")
+                  + f" | {name} | {e:.3f} | {cl_alpha:.3f} | {clp:.4f} | {pairs[1]:.4f} ({pairs[1] / clp - 1:+.1%}) "
+                  f"| {alone[1]:.4f} ({alone[1] / clp - 1:+.1%}) |")

@@ -191,13 +191,12 @@ def _local_jacobian(el: ElementParams, condition, partner=None):
     dv = [column(k) for k in range(3)]
     axis = m.cross(m.unstack(el.normal0), m.unstack(el.chord0))
     w = m.cross(axis, v)  # the rate of the element's air velocity, in its own axes, as the element turns
-    d_alpha_turn = -sum(dv[k][1] * w[k] for k in range(3))
     d_turn = (tuple(a_f - sum(dv[k][0][i] * w[k] for k in range(3)) for i, a_f in enumerate(m.cross(axis, f))),
-              d_alpha_turn)
-    zero = jnp.zeros_like(alpha)
+              -sum(dv[k][1] * w[k] for k in range(3)))
     if not paired:
-        return f, alpha, stall, [*dv, d_turn, column(4), (f1, zero)]
-    return f, alpha, stall, [*dv, (*d_turn, d_alpha_turn), column(4), (f1, zero, zero), column(5)]
+        return f, alpha, stall, [*dv, d_turn, column(4), (f1, jnp.zeros_like(alpha))]
+    zero = jnp.zeros_like(alpha)
+    return f, alpha, stall, [*dv, (*d_turn, d_turn[1]), column(4), (f1, zero, zero), column(5)]
 
 
 def _with(inputs, k, x):

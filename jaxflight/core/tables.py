@@ -476,12 +476,13 @@ def coefficients(alpha_deg, sin_alpha, cos_alpha, deflection, table: TableArrays
     """
     knots = table.knots
     symmetric = table.symmetric
+    if partner_loading is None:  # (in the order of the operations before pairs: the same program)
+        x = alpha_deg + symmetric * (jnp.abs(alpha_deg) - alpha_deg)
+        odd_sign = 1.0 + symmetric * (jnp.where(alpha_deg < 0.0, -1.0, 1.0) - 1.0)
     d = m.clip(deflection, -1.0, 1.0)
     down = m.maximum(d, 0.0)
     up = m.maximum(-d, 0.0)
     if partner_loading is None:
-        x = alpha_deg + symmetric * (jnp.abs(alpha_deg) - alpha_deg)
-        odd_sign = 1.0 + symmetric * (jnp.where(alpha_deg < 0.0, -1.0, 1.0) - 1.0)
         # finite wing: the table is read at the effective angle (a no-op without one: 1 - k = 0)
         one_minus_k, alpha0, induced = lifting_line_row(table, down, up, cl_scale, cl_offset, lifting_line)
         x = x - one_minus_k * (x - alpha0)
