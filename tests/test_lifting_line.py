@@ -34,6 +34,7 @@ from tolerances import (
     ELEMENT_RULE_ATOL,
     ELEMENT_RULE_RTOL,
     F64_IDENTITY,
+    F64_REORDERED,
     FINITE_DIFFERENCE_ATOL,
     FINITE_DIFFERENCE_RTOL,
     ROLL_DAMPING_RTOL,
@@ -359,8 +360,9 @@ def test_writer_round_trips_the_pairs_and_the_symmetric_choice(tmp_path):
 
 
 def test_c172_changes_only_by_its_roll_loading(x64):
-    """The shipped C172's pairs leave every symmetric flight condition's loads as they were (the
-    trims, C_L,alpha, the elevator, the flaps) and reduce its roll damping and aileron power."""
+    """The shipped C172's pairs leave every symmetric flight condition's loads as they were, to
+    rounding (the trims, C_L,alpha, the elevator, the flaps), and reduce its roll damping and
+    aileron power."""
     from jaxflight.core import aero
 
     ac = jf.load_aircraft("c172")
@@ -370,7 +372,11 @@ def test_c172_changes_only_by_its_roll_loading(x64):
         a, v, w, u, 1.1, kernel="vectorised")[:2]]))
     vec = lambda *x: tuple(jnp.asarray(c, jnp.float64) for c in x)
     level = (vec(50.0, 0.0, -4.0), vec(0.0, 0.05, 0.0), jf.Controls(throttle=0.6, elevator=-0.2, flap=0.5))
-    np.testing.assert_array_equal(body(ac, *level), body(before, *level))
+    # to rounding: the C172's pairs are mirror images up to the rounding of their dihedral's sine,
+    # which leaves an antisymmetric part of 1e-17 deg (its side force is such a residue too)
+    reference = body(before, *level)
+    np.testing.assert_allclose(body(ac, *level), reference, rtol=F64_REORDERED,
+                               atol=F64_REORDERED * float(jnp.max(jnp.abs(reference))))
     rolling = (vec(50.0, 0.0, -4.0), vec(0.4, 0.0, 0.0), jf.Controls(throttle=0.6))
     assert 0.0 > float(body(ac, *rolling)[3]) > float(body(before, *rolling)[3])
     aileron = (vec(50.0, 0.0, -4.0), vec(0.0, 0.0, 0.0), jf.Controls(throttle=0.6, aileron=0.3))
