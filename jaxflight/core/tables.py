@@ -63,8 +63,9 @@ solves the monoplane equation with the factor
 equation decouples, A_n (1 + n a0 / (pi AR)) = a0 alpha_n / (pi AR), n = 1 for
 a uniform angle, n = 2 for one linear in the span; e = 1 there). Strip theory
 with k for every loading over-damps roll by k / k_a = (1 + 2 a0 / (pi e AR))
-/ (1 + a0 / (pi e AR)) (about 1.25 at AR 6-8). So elements come in mirror pairs (port and
-starboard panels of one surface; ``Aircraft.mirror``, static): each pair's
+/ (1 + a0 / (pi e AR)) (about 1.25 at AR 6-8). So elements come in mirror
+pairs (port and starboard panels of one surface; ``Aircraft.mirror``,
+static; no pairs, ``lifting_line = "symmetric"`` in the file: k alone): each pair's
 angle changes from the zero-lift angle, Delta = alpha - alpha0 (per element,
 its own alpha0 at its own flap deflection), split into a symmetric part
 s = (Delta + Delta_partner) / 2 and an antisymmetric one
