@@ -84,3 +84,15 @@ __all__ = ["ACMI_ANGLE_ATOL_DEG", "ACMI_DECIMALS", "ACMI_POSITION_ATOL_M", "CODE
 ZOH_DELAY_STEPS = 1.0
 
 __all__ += ["ZOH_DELAY_STEPS"]
+# --- lifting-line factors per loading (tests/test_lifting_line.py) ------------------------------
+
+#: Roll damping C_lp of a strip wing against lifting-line theory or a vortex lattice (issue 22: 15 %).
+ROLL_DAMPING_RTOL = 0.15
+#: A wing's strips against the integrals over its span (trapezoid rule, 20001 points per strip;
+#: the elliptic chord's square-root tip makes the largest error).
+STRIP_QUADRATURE_RTOL = 1e-5
+#: The element rule's derivative against JAX's derivative of the plain formulas, float64
+#: (tests/test_gradients.py's RULE_TOL).
+ELEMENT_RULE_RTOL, ELEMENT_RULE_ATOL = 1e-9, 1e-8
+
+__all__ += ["ELEMENT_RULE_ATOL", "ELEMENT_RULE_RTOL", "ROLL_DAMPING_RTOL", "STRIP_QUADRATURE_RTOL"]
