@@ -329,7 +329,7 @@ _DATA = Path(__file__).resolve().parent.parent / "data"
 
 #: Aircraft shipped with the package (``jaxflight/data``), by the name ``load_aircraft`` accepts.
 SHIPPED = {"bourg": "bourg.toml", "bourg-seed": "bourg_seed.toml", "bourg_seed": "bourg_seed.toml",
-           "c172": "c172.toml"}
+           "c172": "c172.toml", "pa28": "pa28.toml"}
 
 
 def load_aircraft(path: str | Path) -> Aircraft:
@@ -337,7 +337,7 @@ def load_aircraft(path: str | Path) -> Aircraft:
 
     Args:
       path: a TOML file, or the name of a shipped aircraft (``SHIPPED``: "bourg",
-        "bourg-seed", "c172") when no file of that name exists.
+        "bourg-seed", "c172", "pa28") when no file of that name exists.
     Raises:
       AircraftFileError: a field is missing, unknown, of the wrong type or out
         of range; the message names the file and the field.
