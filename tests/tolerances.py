@@ -70,8 +70,22 @@ ACMI_POSITION_ATOL_M, ACMI_ANGLE_ATOL_DEG = 0.012, 0.0051
 #: from the same aircraft (float64 rounding through 8 s of flight), per unit of the channel's scale.
 FIT_PREDICTION_ATOL = 1e-7
 
+#: The PA-28 file (benchmarks/pa28_model.py) against pa28.xml's mass_balance: its 6 significant digits.
+PA28_FILE_RTOL = 1e-5
+#: Its product of inertia I_xz per I_zz: JSBSim's pa28 has none; the element model's tail structure, placed
+#: where the tail is (fin 42 in up, 170 in aft), gives 16.9 slug ft^2 (0.7 % of I_zz), which an element's
+#: diagonal local inertia cannot cancel.
+PA28_PRODUCT_OF_INERTIA_REL = 0.01
+#: The PA-28's level trim against JSBSim's pa28 (no fitted parameter; the benchmark's criterion is 1 deg):
+#: a guard against gross errors, measured 1.7-2.0 deg at 45-50 m/s, 1000 m (docs/pa28.md) [deg].
+PA28_JSBSIM_TRIM_ALPHA_DEG = 2.5
+#: Its trimmed thrust (= drag in level flight) against JSBSim's: public-data parasite drag against the
+#: reference's CD0 + CDgear (0.049 on 160 ft^2), measured 25-30 % low at 45-50 m/s, 1000 m.
+PA28_JSBSIM_TRIM_THRUST_RTOL = 0.35
+
 __all__ = ["ACMI_ANGLE_ATOL_DEG", "ACMI_DECIMALS", "ACMI_POSITION_ATOL_M", "CODEGEN_LOADS_RTOL",
            "CODEGEN_ROLLOUT_RTOL",
            "F32_IDENTITY", "F32_SHORT_CHAIN", "F64_IDENTITY", "F64_JACOBIAN_MODES", "F64_REORDERED", "F64_SHORT_CHAIN",
-           "FINITE_DIFFERENCE_ATOL", "FINITE_DIFFERENCE_RTOL", "FIT_PREDICTION_ATOL", "RTOL", "ROUNDOFF",
+           "FINITE_DIFFERENCE_ATOL", "FINITE_DIFFERENCE_RTOL", "FIT_PREDICTION_ATOL", "PA28_FILE_RTOL",
+           "PA28_JSBSIM_TRIM_ALPHA_DEG", "PA28_JSBSIM_TRIM_THRUST_RTOL", "PA28_PRODUCT_OF_INERTIA_REL", "RTOL", "ROUNDOFF",
            "SIX_DIGITS_ATOL", "tol"]
