@@ -47,7 +47,7 @@ except ImportError:  # pragma: no cover
     sys.exit("this benchmark needs JSBSim: pip install jsbsim")
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-from benchmarks import jsbsim_c172x as J  # noqa: E402
+from benchmarks import jsbsim_reference as J  # noqa: E402
 
 import jaxflight as jf  # noqa: E402
 from jaxflight.identification import fitting as ft  # noqa: E402
