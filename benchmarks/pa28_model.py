@@ -219,7 +219,8 @@ def pa28_toml() -> str:
         "# [McC] McCormick). Nothing is fitted: benchmarks/pa28_jsbsim.py validates it against JSBSim's pa28",
         "# (docs/pa28.md). Masses, CG and inertia are those of JSBSim's pa28 as loaded (1980 lb).",
         'name = "pa28"',
-        'description = "Piper PA-28-180 element model: public geometry, NACA 65(2)-415 / 0012 sections, no fitted parameter"',
+        'description = "Piper PA-28-180 element model: public geometry, NACA 65(2)-415 / 0012 sections, '
+        'no fitted parameter"',
         "", "[units]", 'length = "ft"', 'mass = "lb"', 'force = "lbf"', 'angle = "deg"', 'power = "hp"', "",
         "[propulsion]",
         "# 180 hp [POH][JSB]; eta 0.8 (typical; propC8v's J C_T / C_P at J 0.8-1.0 [JSB]); static thrust by",
