@@ -148,3 +148,12 @@ def test_trim_against_jsbsim(pa28, trims, index):
         thrust = float(propeller_thrust(pa28, trims.controls.throttle[index], SPEEDS[index])) * sigma ** float(
             pa28.thrust_lapse)
     assert thrust == pytest.approx(ref["thrust"], rel=PA28_JSBSIM_TRIM_THRUST_RTOL)
+
+
+def test_cli_simulate_takes_aircraft_pa28(tmp_path):
+    from jaxflight.cli import main
+
+    assert main(["simulate", "--aircraft", "pa28", "--airspeed", "46", "--pitch", "2.3", "--throttle", "0.45",
+                 "--elevator", "-0.16", "--duration", "2", "--dt", "0.02", "--no-plot", "--out", str(tmp_path)]) == 0
+    table = np.load(tmp_path / "trajectory.npz")
+    assert np.all(np.isfinite(table["altitude"])) and abs(float(table["airspeed"][0, -1]) - 46.0) < 2.0

@@ -81,11 +81,11 @@ def configure_compile_cache(enabled: bool = True) -> str | None:
     return path
 
 
-AIRCRAFT_HELP = "a shipped aircraft ('bourg', 'bourg-seed', 'c172') or the path of an aircraft TOML file"
+AIRCRAFT_HELP = "a shipped aircraft ('bourg', 'bourg-seed', 'c172', 'pa28') or the path of an aircraft TOML file"
 
 
 def aircraft_from_spec(spec: str, flag: str = "--aircraft"):
-    """The aircraft a CLI flag names: a shipped one (``bourg``, ``bourg-seed``, ``c172``) or a TOML file's path."""
+    """The aircraft a CLI flag names: a shipped one (``bourg``, ``bourg-seed``, ``c172``, ``pa28``) or a TOML file's path."""
     import jaxflight as jf
     from jaxflight.io.aircraft_file import SHIPPED
 
