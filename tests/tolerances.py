@@ -80,7 +80,7 @@ PA28_PRODUCT_OF_INERTIA_REL = 0.01
 #: a guard against gross errors, measured 1.7-2.0 deg at 45-50 m/s, 1000 m (docs/pa28.md) [deg].
 PA28_JSBSIM_TRIM_ALPHA_DEG = 2.5
 #: Its trimmed thrust (= drag in level flight) against JSBSim's: public-data parasite drag against the
-#: reference's CD0 + CDgear (0.049 on 160 ft^2), measured 25-30 % low at 45-50 m/s, 1000 m.
+#: reference's CD0 + CDgear (0.049 on 160 ft^2): measured 31 % low at 46 m/s, 24 % at 52 m/s, 1000 m.
 PA28_JSBSIM_TRIM_THRUST_RTOL = 0.35
 
 __all__ = ["ACMI_ANGLE_ATOL_DEG", "ACMI_DECIMALS", "ACMI_POSITION_ATOL_M", "CODEGEN_LOADS_RTOL",
