@@ -158,6 +158,26 @@ def momentum_static_thrust_lbf(power_hp=POWER_HP, diameter_in=PROP_DIAMETER_IN, 
 ENGINE = dict(power=POWER_HP, propeller_efficiency=0.8, static_thrust=momentum_static_thrust_lbf(),
               throttle_exponent=1.0, propeller_exponent=4.0, thrust_lapse=1.0)
 
+# The table propeller [JSB]: propC8v's C_T(J) and C_P(J) at its 27 deg blade angle, where JSBSim's
+# pa28 flies (fcs/advance-cmd-norm = 0 as loaded sets its governor to 700 rpm, below any rpm it
+# turns in flight, so the blade stays at the coarse stop: a fixed-pitch propeller in effect). The
+# J = 0 row repeats J = 0.1 (JSBSim clamps its tables at their ends); the table ends at J = 1.30,
+# where propC8v's C_P table ends. Diameter 84 in, polar inertia 1.8 slug ft^2, sense +1 (clockwise
+# seen from behind), at the thruster's location (4, 0, 0) in [JSB]. Engine [JSB engIO360C]: 180 hp
+# at 2700 rpm, idle 550 rpm; full-throttle power proportional to rpm in between (a constant
+# full-throttle torque, the usual first approximation of a piston engine at fixed manifold
+# pressure [McC]); power proportional to throttle; Gagg-Ferrar density lapse.
+PROPC8V_J = [0.0] + [round(0.10 + 0.05 * i, 2) for i in range(25)]
+PROPC8V_CT27 = [0.0990, 0.0990, 0.0963, 0.0940, 0.0917, 0.0896, 0.0875, 0.0855, 0.0838, 0.0819, 0.0805, 0.0800,
+                0.0795, 0.0779, 0.0752, 0.0711, 0.0660, 0.0602, 0.0544, 0.0482, 0.0420, 0.0355, 0.0290, 0.0222,
+                0.0155, 0.0085]
+PROPC8V_CP27 = [0.1125, 0.1125, 0.1094, 0.1058, 0.1023, 0.0992, 0.0962, 0.0945, 0.0918, 0.0890, 0.0865, 0.0850,
+                0.0837, 0.0820, 0.0797, 0.0766, 0.0729, 0.0688, 0.0642, 0.0591, 0.0535, 0.0473, 0.0405, 0.0333,
+                0.0254, 0.0177]
+PROP_INERTIA_SLUG_FT2 = 1.8
+THRUSTER_IN = (4.0, 0.0, 0.0)
+ENGINE_RPM = (550.0, 2700.0)
+
 
 def _design(p):
     x, y, z = p
