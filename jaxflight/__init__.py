@@ -41,10 +41,11 @@ from jaxflight.control import autopilot
 from jaxflight.core import status
 from jaxflight.core.aero import body_loads, propeller_thrust, thrust_force
 from jaxflight.core.aircraft import CONTROL_AXES, Aircraft, mass_properties
-from jaxflight.core.api import Loads, loads, rollout, step
+from jaxflight.core.api import Loads, loads, propeller_state, rollout, step
 from jaxflight.core.atmosphere import ISA, ConstantAtmosphere
 from jaxflight.core.compilation import configure_xla
 from jaxflight.core.dispersion import Dispersion, DispersionSpec, apply_dispersion, sample_dispersion
+from jaxflight.core.propulsion import PropellerData, PropellerState
 from jaxflight.core.state import (
     STATUS_INVALID_DT,
     STATUS_NAMES,
@@ -77,7 +78,7 @@ __all__ = [
     "Aircraft", "CONTROL_AXES", "CoefficientTable", "Controls", "Dispersion", "Flight", "Loads", "State", "advance",
     "DispersionSpec", "apply_dispersion", "body_loads", "fly", "sample_dispersion",
     "euler_from_quaternion", "initial_state", "loads", "mass_properties", "piecewise_linear",
-    "propeller_thrust", "quaternion_from_euler", "rollout", "step", "thrust_force",
+    "PropellerData", "PropellerState", "propeller_state", "propeller_thrust", "quaternion_from_euler", "rollout", "step", "thrust_force",
     "STATUS_INVALID_DT", "STATUS_NAMES", "STATUS_NONFINITE", "STATUS_NONFINITE_INPUT", "STATUS_OK", "status",
     # environment and control
     "ConstantAtmosphere", "ISA", "autopilot", "wind",

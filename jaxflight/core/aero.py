@@ -5,8 +5,10 @@ The body loads are the sum over the elements of each element's force and moment
 ``jaxflight.core.elements``), plus thrust.
 The per-element physics is ``jaxflight.core.elements``; its sum over the
 elements, with the derivative rule, ``jaxflight.core.element_rule``.
-Thrust (``thrust_force``: the seed's constant-thrust engine and/or a
-propeller, ``propeller_thrust``) acts along body +x through the CG. Gravity
+Thrust comes from ``jaxflight.core.propulsion``: the seed's constant-thrust
+engine and the simple propeller (``engine_thrust``) act along body +x through
+the CG; a table propeller (``Aircraft.propeller``, when not None) adds its
+thrust along its own axis and its moments (``propeller_loads``). Gravity
 is added in the world frame by ``jaxflight.core.api.loads``.
 
 Values and gradients are finite at zero airspeed, with the flow along an
@@ -20,11 +22,13 @@ from jax.ad_checkpoint import checkpoint_name
 
 from jaxflight.core import vecmath as m
 from jaxflight.core.aircraft import Aircraft
-from jaxflight.core.atmosphere import SEA_LEVEL_DENSITY
 from jaxflight.core.dispersion import Dispersion
 from jaxflight.core.element_rule import summed_element_loads
 from jaxflight.core.elements import element_params
+from jaxflight.core.propulsion import engine_thrust, propeller_loads, propeller_thrust, thrust_force
 from jaxflight.core.state import Controls
+
+__all__ = ["COEFFICIENT_FIELDS", "LOADS_NAME", "body_loads", "clipped_controls", "propeller_thrust", "thrust_force"]
 
 #: Name of the body loads (force, moment) for ``jax.checkpoint`` policies.
 LOADS_NAME = "jaxflight_body_loads"
@@ -43,60 +47,6 @@ def clipped_controls(controls: Controls) -> Controls:
     )
 
 
-def _power(x, exponent):
-    """x^exponent for x >= 0 (0 at x = 0), with finite values and gradients everywhere."""
-    positive = x > 0.0
-    return jnp.where(positive, jnp.exp(exponent * jnp.log(jnp.where(positive, x, 1.0))), 0.0)
-
-
-def thrust_force(aircraft: Aircraft, throttle, density, airspeed):
-    """Thrust [N] along body +x of both engine models, summed.
-
-        T = (rho / rho_SL)^k [delta T_max + P(delta, V)]
-
-    with delta the throttle clipped to [0, 1], k = ``thrust_lapse``, T_max =
-    ``max_thrust`` (the seed's constant-thrust engine) and P the propeller
-    (``propeller_thrust``; zero without one).
-
-    Args:
-      aircraft: one aircraft; throttle: () [0, 1]; density: () [kg/m^3];
-      airspeed: () axial airspeed, the body-x component of the air velocity
-        [m/s] (negative values count as 0); the constant-thrust engine ignores it.
-    Returns:
-      () thrust [N].
-    """
-    lapse = _power(density / SEA_LEVEL_DENSITY, aircraft.thrust_lapse)
-    delta = jnp.clip(throttle, 0.0, 1.0)
-    return lapse * (delta * aircraft.max_thrust + propeller_thrust(aircraft, delta, airspeed))
-
-
-def propeller_thrust(aircraft: Aircraft, throttle, airspeed):
-    """Propeller thrust at sea-level density [N]: a smooth minimum of the static limit and eta P / V.
-
-        T = delta^gamma T_s (1 + (V / V0)^n)^(-1/n),   V0 = eta P / T_s
-
-    T_s = ``static_thrust``, P = ``power``, eta = ``propeller_efficiency``,
-    gamma = ``throttle_exponent``, n = ``propeller_exponent``, V = max(airspeed, 0).
-    At V = 0 it is T_s; for V >> V0 it tends to eta P / V (the power-limited
-    thrust of a propeller of efficiency eta); it never exceeds
-    min(T_s, eta P / V), and is 2^(-1/n) of it at the corner V = V0 (n -> inf:
-    the sharp minimum, e.g. McCormick, Aerodynamics, Aeronautics and Flight
-    Mechanics, 2nd ed., ch. 6: thrust available of a propeller). Smooth in V
-    (finite derivative 0 at V = 0 for n > 1) and in throttle (gamma >= 1).
-    Zero when P or T_s is 0.
-
-    Args:
-      throttle: () [0, 1] (clipped by the caller); airspeed: () axial [m/s].
-    """
-    t_s, eta_p = aircraft.static_thrust, aircraft.propeller_efficiency * aircraft.power
-    on = (t_s > 0.0) & (eta_p > 0.0)
-    ratio = jnp.maximum(airspeed, 0.0) * t_s / jnp.where(on, eta_p, 1.0)  # V / V0
-    n = aircraft.propeller_exponent
-    shape = jnp.exp(-jnp.log1p(_power(ratio, n)) / n)
-    return jnp.where(on, _power(throttle, aircraft.throttle_exponent) * t_s * shape, 0.0)
-
-
-
 def body_loads(aircraft: Aircraft, v_air: m.Vec, omega: m.Vec, controls: Controls, density,
                dispersion: Dispersion | None = None, *, kernel: str = "unrolled"):
     """Aerodynamic plus thrust force and moment in the body frame, for one aircraft.
@@ -112,6 +62,7 @@ def body_loads(aircraft: Aircraft, v_air: m.Vec, omega: m.Vec, controls: Control
         to compile; same numbers to rounding, same derivative).
     Returns:
       force: 3-tuple, body frame, aerodynamic + thrust [N];
+        (with a table propeller, moment includes its thrust-line, torque and gyroscopic moments)
       moment: 3-tuple, body frame, about the CG [N m];
       stall: () bool, any stall-watched element beyond its critical angle;
       alpha_deg: list of E () angles of attack [deg].
@@ -123,11 +74,20 @@ def body_loads(aircraft: Aircraft, v_air: m.Vec, omega: m.Vec, controls: Control
     """
     u = clipped_controls(controls)
     surfaces = (u.aileron, u.elevator, u.rudder, u.flap)
-    thrust = thrust_force(aircraft, u.throttle, density, v_air[0])
-    if dispersion is not None and dispersion.thrust_scale is not None:
-        thrust = thrust * dispersion.thrust_scale
+    thrust = engine_thrust(aircraft, u.throttle, density, v_air[0])
+    thrust_scale = None if dispersion is None else dispersion.thrust_scale
+    if thrust_scale is not None:
+        thrust = thrust * thrust_scale
+    force0 = (thrust, 0.0, 0.0)
+    if aircraft.propeller is not None:
+        cg_offset = None if dispersion is None else dispersion.cg_offset
+        prop_force, prop_moment, _ = propeller_loads(aircraft, v_air, omega, u.throttle, density, cg_offset,
+                                                     thrust_scale)
+        force0 = (thrust + prop_force[0], prop_force[1], prop_force[2])
     force, moment, alphas, stall = summed_element_loads(element_params(aircraft, dispersion, kernel), v_air, omega,
-                                                        surfaces, density, (thrust, 0.0, 0.0))
+                                                        surfaces, density, force0)
+    if aircraft.propeller is not None:
+        moment = m.add(moment, prop_moment)
     # Named for checkpointing policies (``jaxflight.core.checkpointing``): a backward pass that
     # saves these six numbers per step need not re-run the element kernel for them.
     force = tuple(checkpoint_name(x, LOADS_NAME) for x in force)

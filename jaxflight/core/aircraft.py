@@ -17,12 +17,17 @@ can be dispersed per lane (``jax.vmap``) or fitted (``jax.grad``).
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import jax
 import jax.numpy as jnp
 import numpy as np
 
 from jaxflight.core.pytree import pytree_dataclass, static_field
 from jaxflight.core.tables import TableArrays
+
+if TYPE_CHECKING:
+    from jaxflight.core.propulsion import PropellerData
 
 #: ``Aircraft.angle_of_attack`` choices.
 ANGLE_OF_ATTACK_MODELS = ("flow_plane", "seed")
@@ -62,7 +67,11 @@ class Aircraft:
         scale with throttle^gamma [-]
       propeller_exponent: () n of the propeller's soft minimum
         T = T_static (1 + (V / V0)^n)^(-1/n), V0 = eta P / T_static [-]
-        (``jaxflight.core.aero.propeller_thrust``)
+        (``jaxflight.core.propulsion.propeller_thrust``)
+      propeller: a fixed-pitch table propeller and its piston engine
+        (``jaxflight.core.propulsion.PropellerData``: thrust along its own
+        axis, torque reaction, gyroscopic and thrust-line moments), or None
+        (default): then the loads trace none of it.
 
     Derived (by ``with_mass_properties``):
       mass: () total mass [kg]
@@ -112,6 +121,7 @@ class Aircraft:
     r: jnp.ndarray = None
     inertia: jnp.ndarray = None
     inertia_inv: jnp.ndarray = None
+    propeller: PropellerData | None = None
     name: str = static_field(default="aircraft")
     element_names: tuple = static_field(default=())
     angle_of_attack: str = static_field(default="flow_plane")
@@ -138,10 +148,10 @@ class Aircraft:
         return self.replace(mass=mass, cg=cg, r=r, inertia=inertia, inertia_inv=jnp.linalg.inv(inertia))
 
     def without_engine(self) -> Aircraft:
-        """This aircraft with both engines removed (zero thrust at any throttle)."""
+        """This aircraft with every engine removed (zero thrust at any throttle; the table propeller too)."""
         zero = jnp.zeros_like(self.max_thrust)
         return self.replace(max_thrust=zero, power=jnp.zeros_like(self.power),
-                            static_thrust=jnp.zeros_like(self.static_thrust))
+                            static_thrust=jnp.zeros_like(self.static_thrust), propeller=None)
 
     def element_axes(self):
         """Unit normal and chord (leading-edge) direction of each element, body frame.

@@ -1,4 +1,4 @@
-"""The eager public API over the stepping layer: ``loads``, ``step``, ``rollout``.
+"""The eager public API over the stepping layer: ``loads``, ``step``, ``rollout`` (and ``propeller_state``).
 
 Each is written for ONE aircraft (batch with ``jax.vmap``). Eager calls of ``step``
 and ``rollout`` validate their inputs and raise clear errors; inside ``jit``/``vmap``
@@ -23,6 +23,7 @@ from jaxflight.core.aircraft import Aircraft
 from jaxflight.core.atmosphere import ISA, STANDARD_GRAVITY
 from jaxflight.core.dispersion import Dispersion, dispersed_mass_properties
 from jaxflight.core.dynamics import derivative, flatten_state, unflatten_state
+from jaxflight.core.propulsion import PropellerState, aircraft_propeller_state
 from jaxflight.core.state import Controls, State
 from jaxflight.core.stepping import (
     CALM,
@@ -91,6 +92,25 @@ def loads(aircraft: Aircraft, state: State, controls: Controls, *, atmosphere=No
     return Loads(force=m.stack(force_world), moment=m.stack(d.moment_body), stall=d.stall,
                  force_body=m.stack(d.force_body), alpha_deg=jnp.stack(d.alpha_deg, axis=-1),
                  airspeed=d.airspeed, density=d.density)
+
+
+def propeller_state(aircraft: Aircraft, state: State, controls: Controls, *, atmosphere=None, wind=None,
+                    dispersion: Dispersion | None = None) -> PropellerState:
+    """The table propeller's rpm, thrust, torque, power and efficiency in this state (one aircraft).
+
+    The same numbers the loads use (``jaxflight.core.propulsion.propeller_loads``).
+
+    Args: as ``loads``; the aircraft must have a table propeller (``Aircraft.propeller``).
+    Returns:
+      ``PropellerState`` (rpm [rev/min], thrust [N], torque [N m], power [W], efficiency [-], ...).
+    Raises:
+      ValueError: the aircraft has no table propeller.
+    """
+    atmosphere = ISA() if atmosphere is None else atmosphere
+    y = flatten_state(state)
+    v_air = m.quat_rotate_inverse(y.quaternion, m.add(y.velocity, m.scale(-1.0, _wind_tuple(wind))))
+    return aircraft_propeller_state(aircraft, v_air, y.omega, controls.throttle, atmosphere.density(y.position[2]),
+                                    dispersion)
 
 
 def _is_concrete(*trees) -> bool:

@@ -7,9 +7,9 @@ equations read the dispersion where each quantity enters, so batching costs
 a few numbers per lane instead of a copy of every table:
 
 * mass and inertia scale the totals (``mass``, ``inertia``, ``inertia_inv``);
-* the CG offset moves every element's arm ``r_e`` (and the thrust line stays
-  through the CG);
-* thrust scales the engine's output;
+* the CG offset moves every element's arm ``r_e`` (the seed's thrust line stays
+  through the CG; a table propeller's arm moves with the elements');
+* thrust scales the engine's output (a table propeller's thrust, not its torque);
 * C_L and C_D scales and offsets apply to each element's table value right
   after the lookup, before the post-stall blend: for piecewise-linear tables
   this is exactly the lookup of the scaled table ``s * table + o``;
@@ -181,6 +181,10 @@ def apply_dispersion(aircraft: Aircraft, dispersion: Dispersion | None) -> Aircr
         s = dispersion.thrust_scale
         changes.update(max_thrust=aircraft.max_thrust * s, power=aircraft.power * s,
                        static_thrust=aircraft.static_thrust * s)
+        if aircraft.propeller is not None:
+            # the table propeller: its thrust is linear in C_T, which the rpm does not depend on
+            prop = aircraft.propeller
+            changes["propeller"] = prop.replace(thrust_coefficient=prop.thrust_coefficient * s)
     tables = aircraft.tables
     neutral = lambda name: 1.0 if name.endswith("_scale") else 0.0
     as_array = lambda name, v: (jnp.stack([jnp.asarray(neutral(name) if x is None else x, jnp.result_type(float))

@@ -18,11 +18,28 @@ Format (see ``jaxflight/data/bourg.toml`` for a full example)::
     [propulsion]       # one engine or both (their thrusts add)
     max_thrust = 3000.0           # the seed's constant-thrust engine (force unit)
     thrust_lapse = 1.0            # optional, thrust ~ (rho / rho_SL)^thrust_lapse (both engines)
-    # power = 160.0               # a propeller instead (jaxflight.core.aero.propeller_thrust):
+    # power = 160.0               # a propeller instead (jaxflight.core.propulsion.propeller_thrust):
     # static_thrust = 2000.0      #   shaft power (units.power), static thrust (force unit),
     # propeller_efficiency = 0.8  #   optional eta (0, 1], default 0.8
     # throttle_exponent = 1.0     #   optional gamma >= 1: thrust ~ throttle^gamma
     # propeller_exponent = 4.0    #   optional n >= 1 of the soft minimum of T_s and eta P / V
+    # [propulsion.propeller]      # or a fixed-pitch table propeller (jaxflight.core.propulsion,
+    # diameter = 6.25             #   docs/propulsion.md) with [propulsion.engine]: D (length unit)
+    # advance_ratio = [0.0, ...]  #   J breakpoints, strictly increasing
+    # thrust_coefficient = [...]  #   C_T(J): T = C_T rho n^2 D^4
+    # power_coefficient = [...]   #   C_P(J): P = C_P rho n^3 D^5
+    # inertia = 1.67              #   optional I_p about its axis (mass * length^2), default 0
+    # sense = 1                   #   optional: 1 clockwise seen from behind (default), -1 counter
+    # position = [x, y, z]        #   optional: where the thrust acts (design frame); default the CG
+    # direction = [1.0, 0.0, 0.0] #   optional thrust axis, body frame (normalised), default +x
+    # newton_steps = 8            #   optional steps of the rpm solution (>= 1)
+    # [propulsion.engine]
+    # rpm = [500.0, 2700.0]       #   engine speed breakpoints [rev/min], > 0: the rpm range
+    # power = [30.0, 160.0]       #   full-throttle shaft power at sea level (units.power)
+    # throttle = [0.0, 1.0]       #   optional: throttle breakpoints in [0, 1] and the fraction
+    # power_fraction = [0.0, 1.0] #   of full power at each (default: proportional to throttle)
+    # density_lapse = "gagg_ferrar"  # optional: or a number k, power ~ sigma^k
+    # gear_ratio = 1.0            #   optional: engine rpm / propeller rpm
     [tables.wing]                 # one or more named tables
     alpha = [-8, -4, 0, ...]      # degrees, strictly increasing
     cl = [...]                    # flaps neutral; cl_down, cl_up optional
@@ -56,6 +73,7 @@ from typing import Any
 import numpy as np
 
 from jaxflight.core.aircraft import ANGLE_OF_ATTACK_MODELS, CONTROL_AXES, Aircraft
+from jaxflight.core.propulsion import GAGG_FERRAR_OFFSET, PropellerData
 from jaxflight.core.tables import OUTSIDE_MODELS, CoefficientTable, lifting_line, stack_tables
 from jaxflight.io.fields import FieldChecker, FieldError
 
@@ -71,7 +89,10 @@ _UNIT_FIELDS = {"length": LENGTH_UNITS, "mass": MASS_UNITS, "force": FORCE_UNITS
 _OPTIONAL_UNIT_FIELDS = {"power": (POWER_UNITS, "W")}
 _AERODYNAMICS_FIELDS = {"angle_of_attack", "description"}
 _PROPULSION_FIELDS = {"max_thrust", "thrust_lapse", "power", "static_thrust", "propeller_efficiency",
-                      "throttle_exponent", "propeller_exponent", "description"}
+                      "throttle_exponent", "propeller_exponent", "description", "propeller", "engine"}
+_PROPELLER_FIELDS = {"diameter", "advance_ratio", "thrust_coefficient", "power_coefficient", "inertia", "sense",
+                     "position", "direction", "newton_steps", "description"}
+_ENGINE_FIELDS = {"rpm", "power", "throttle", "power_fraction", "density_lapse", "gear_ratio", "description"}
 _TABLE_FIELDS = {
     "alpha", "cl", "cd", "cl_down", "cl_up", "cd_down", "cd_up",
     "symmetric", "outside", "cd90", "cd0_plate", "blend_deg", "description",
@@ -139,9 +160,12 @@ def _read_propulsion(chk: FieldChecker, prop: dict, scale: dict) -> dict:
     extra = sorted(propeller_keys & set(prop)) if "power" not in prop else []
     if extra:
         chk.fail(f"{where}{extra[0]}", "is a propeller field; give power (and static_thrust) too, or remove it")
-    if "max_thrust" not in prop and "power" not in prop:
-        chk.fail(f"{where}max_thrust", "missing; give max_thrust (a constant-thrust engine) or power and "
-                 "static_thrust (a propeller)")
+    if "max_thrust" not in prop and "power" not in prop and "propeller" not in prop:
+        chk.fail(f"{where}max_thrust", "missing; give max_thrust (a constant-thrust engine), power and "
+                 "static_thrust (a propeller), or [propulsion.propeller] and [propulsion.engine] (a table propeller)")
+    if "propeller" in prop and "power" in prop:
+        chk.fail(f"{where}power", "give either the simple propeller (power, static_thrust) or the table "
+                 "propeller ([propulsion.propeller]), not both")
     max_thrust = chk.number(prop, "max_thrust", where, 0.0, nonnegative=True) * scale["force"]
     out = dict(max_thrust=max_thrust, thrust_lapse=chk.number(prop, "thrust_lapse", where, 1.0, nonnegative=True),
                power=0.0, static_thrust=0.0, propeller_efficiency=0.8, throttle_exponent=1.0,
@@ -163,6 +187,93 @@ def _read_propulsion(chk: FieldChecker, prop: dict, scale: dict) -> dict:
             chk.fail(f"{where}{key}", f"must be >= 1 (finite gradients at zero), got {value}")
         out[key] = value
     return out
+
+
+def _increasing(chk: FieldChecker, values: np.ndarray, field: str, minimum: int = 2):
+    if len(values) < minimum:
+        chk.fail(field, f"needs at least {minimum} breakpoints")
+    bad = np.nonzero(np.diff(values) <= 0)[0]
+    if bad.size:
+        i = int(bad[0]) + 1
+        chk.fail(field, f"breakpoints must be strictly increasing; [{i}] = {values[i]} follows "
+                 f"[{i - 1}] = {values[i - 1]}")
+
+
+def _same_length(chk: FieldChecker, values: np.ndarray, field: str, knots: np.ndarray, knots_name: str):
+    if len(values) != len(knots):
+        chk.fail(field, f"has {len(values)} values but {knots_name} has {len(knots)} breakpoints; give one per "
+                 "breakpoint")
+
+
+def _read_table_propeller(chk: FieldChecker, prop: dict, scale: dict):
+    """A ``PropellerData`` (SI, NumPy leaves) from [propulsion.propeller] and [propulsion.engine], or None."""
+    if "propeller" not in prop and "engine" not in prop:
+        return None
+    if "engine" not in prop:
+        chk.fail("propulsion.engine", "missing: a table propeller needs its engine (rpm and power tables)")
+    if "propeller" not in prop:
+        chk.fail("propulsion.propeller", "missing: [propulsion.engine] drives a table propeller; add "
+                 "[propulsion.propeller] (diameter, advance_ratio, thrust_coefficient, power_coefficient)")
+    where, spec = "propulsion.propeller.", chk.table(prop, "propeller", "propulsion.")
+    chk.known(spec, _PROPELLER_FIELDS, where)
+    length, mass = scale["length"], scale["mass"]
+    diameter = chk.number(spec, "diameter", where, positive=True) * length
+    j = chk.vector(spec, "advance_ratio", where)
+    _increasing(chk, j, f"{where}advance_ratio")
+    ct = chk.vector(spec, "thrust_coefficient", where)
+    cp = chk.vector(spec, "power_coefficient", where)
+    _same_length(chk, ct, f"{where}thrust_coefficient", j, "advance_ratio")
+    _same_length(chk, cp, f"{where}power_coefficient", j, "advance_ratio")
+    if cp[0] <= 0.0:
+        chk.fail(f"{where}power_coefficient", f"must be > 0 at the first advance ratio (a propeller at rest "
+                 f"absorbs power), got {cp[0]}")
+    inertia = chk.number(spec, "inertia", where, 0.0, nonnegative=True) * mass * length**2
+    sense = chk.number(spec, "sense", where, 1.0)
+    if sense not in (1.0, -1.0):
+        chk.fail(f"{where}sense", f"must be 1 (clockwise seen from behind) or -1 (counter-clockwise), got {sense}")
+    position = chk.vector(spec, "position", where, 3) * length if "position" in spec else None
+    direction = chk.vector(spec, "direction", where, 3, default=[1.0, 0.0, 0.0])
+    norm = float(np.linalg.norm(direction))
+    if norm < 1e-6:
+        chk.fail(f"{where}direction", "must be a nonzero vector (the thrust axis, body frame)")
+    direction = direction / norm
+    if direction[0] <= 0.0:
+        chk.fail(f"{where}direction", f"must point forward (x > 0: a tractor or pusher propeller's thrust), "
+                 f"got {list(direction)}")
+    steps = chk.number(spec, "newton_steps", where, 8)
+    if steps != int(steps) or not 1 <= steps <= 50:
+        chk.fail(f"{where}newton_steps", f"must be a whole number in [1, 50], got {steps}")
+
+    where, eng = "propulsion.engine.", chk.table(prop, "engine", "propulsion.")
+    chk.known(eng, _ENGINE_FIELDS, where)
+    rpm = chk.vector(eng, "rpm", where)
+    _increasing(chk, rpm, f"{where}rpm")
+    if rpm[0] <= 0.0:
+        chk.fail(f"{where}rpm", f"must be > 0 (the lowest rpm the engine turns at, e.g. idle), got {rpm[0]}")
+    power = chk.vector(eng, "power", where, nonnegative=True) * scale["power"]
+    _same_length(chk, power, f"{where}power", rpm, "rpm")
+    throttle = chk.vector(eng, "throttle", where, default=[0.0, 1.0])
+    _increasing(chk, throttle, f"{where}throttle")
+    if throttle[0] < 0.0 or throttle[-1] > 1.0:
+        chk.fail(f"{where}throttle", "breakpoints must lie in [0, 1]")
+    fraction = chk.vector(eng, "power_fraction", where, default=list(throttle) if "throttle" not in eng else None,
+                          nonnegative=True)
+    _same_length(chk, fraction, f"{where}power_fraction", throttle, "throttle")
+    lapse = eng.get("density_lapse", "gagg_ferrar")
+    if isinstance(lapse, str):
+        if lapse != "gagg_ferrar":
+            chk.fail(f"{where}density_lapse", f"must be \"gagg_ferrar\" or a number k >= 0 (power ~ sigma^k), "
+                     f"got {lapse!r}")
+        lapse_exponent, lapse_offset = 1.0, GAGG_FERRAR_OFFSET
+    else:
+        lapse_exponent, lapse_offset = chk.number(eng, "density_lapse", where, nonnegative=True), 0.0
+    gear = chk.number(eng, "gear_ratio", where, 1.0, positive=True)
+    return PropellerData(
+        diameter=np.asarray(diameter), advance_ratio=j, thrust_coefficient=ct, power_coefficient=cp,
+        engine_rpm=rpm, engine_power=power, throttle=throttle, power_fraction=fraction,
+        lapse_exponent=np.asarray(lapse_exponent), lapse_offset=np.asarray(lapse_offset), gear_ratio=np.asarray(gear),
+        inertia=np.asarray(inertia), sense=np.asarray(sense), direction=direction, position=position,
+        newton_steps=int(steps))
 
 
 def _control_mix(chk: FieldChecker, spec: dict, key: str, where: str, scale: float) -> np.ndarray:
@@ -261,6 +372,7 @@ def aircraft_from_dict(data: dict[str, Any], source: str = "<dict>") -> Aircraft
     prop = chk.table(data, "propulsion", "")
     chk.known(prop, _PROPULSION_FIELDS, "propulsion.")
     engine = _read_propulsion(chk, prop, scale)
+    propeller = _read_table_propeller(chk, prop, scale)
 
     tables_spec = chk.table(data, "tables", "", required=False)
     tables = {tname: _read_table(chk, tname, spec) for tname, spec in tables_spec.items()}
@@ -295,6 +407,7 @@ def aircraft_from_dict(data: dict[str, Any], source: str = "<dict>") -> Aircraft
         stall_check=np.array(cols["stall"]),
         stall_alpha=stall_alpha,
         **{k: np.asarray(v) for k, v in engine.items()},
+        propeller=propeller,
         name=name,
         element_names=tuple(names),
         angle_of_attack=angle_of_attack,

@@ -21,6 +21,7 @@ from pathlib import Path
 import numpy as np
 
 from jaxflight.core.aircraft import CONTROL_AXES, Aircraft
+from jaxflight.core.propulsion import GAGG_FERRAR_OFFSET
 
 _DEG = 180.0 / math.pi
 
@@ -69,6 +70,28 @@ def _is_drag_only(tab: dict) -> bool:
             and tab["outside"] == "flat_plate" and defaults)
 
 
+def _table_propeller_lines(prop) -> list[str]:
+    """The [propulsion.propeller] and [propulsion.engine] tables of a ``PropellerData`` (SI units)."""
+    out = ["[propulsion.propeller]", f"diameter = {_num(prop.diameter)}",
+           f"advance_ratio = {_vec(prop.advance_ratio)}", f"thrust_coefficient = {_vec(prop.thrust_coefficient)}",
+           f"power_coefficient = {_vec(prop.power_coefficient)}", f"inertia = {_num(prop.inertia)}",
+           f"sense = {int(float(prop.sense))}", f"direction = {_vec(prop.direction)}"]
+    if prop.position is not None:
+        out.append(f"position = {_vec(prop.position)}")
+    out += [f"newton_steps = {int(prop.newton_steps)}", "", "[propulsion.engine]", f"rpm = {_vec(prop.engine_rpm)}",
+            f"power = {_vec(prop.engine_power)}", f"throttle = {_vec(prop.throttle)}",
+            f"power_fraction = {_vec(prop.power_fraction)}"]
+    if abs(float(prop.lapse_offset) - GAGG_FERRAR_OFFSET) < 1e-7 and float(prop.lapse_exponent) == 1.0:
+        out.append('density_lapse = "gagg_ferrar"')
+    elif float(prop.lapse_offset) == 0.0:
+        out.append(f"density_lapse = {_num(prop.lapse_exponent)}")
+    else:
+        raise ValueError(f"cannot write a density lapse (sigma^{float(prop.lapse_exponent)} - "
+                         f"{float(prop.lapse_offset)}) / (1 - c): the file format has Gagg-Ferrar or sigma^k")
+    out += [f"gear_ratio = {_num(prop.gear_ratio)}", ""]
+    return out
+
+
 def aircraft_to_toml(aircraft: Aircraft, *, name: str | None = None, description: str | None = None) -> str:
     """The aircraft file text (TOML) of ``aircraft`` (element data; derived mass properties are recomputed on load)."""
     ac = aircraft
@@ -87,6 +110,8 @@ def aircraft_to_toml(aircraft: Aircraft, *, name: str | None = None, description
                 f"throttle_exponent = {_num(ac.throttle_exponent)}",
                 f"propeller_exponent = {_num(ac.propeller_exponent)}"]
     out.append("")
+    if ac.propeller is not None:
+        out += _table_propeller_lines(ac.propeller)
     tables: dict = {}
     element_table = []
     for e in range(E):
