@@ -57,9 +57,10 @@ CT_ON_GRID = list(np.interp(J_GRID, C172P_CT_J, C172P_CT))
 #: Newton steps for comparisons at round-off (the default 8 reach 2e-8 of the rated power at worst
 #: over throttle, density and -10..90 m/s on these tables; 10 reach round-off).
 ROUNDOFF_STEPS = 12
-#: JSBSim's trim leaves the engine's power and the propeller's equal to 1e-12 or better
-#: (propulsion/engine/propeller-power-ftlbps against power-hp), its rpm to the same order.
-JSBSIM_STEADY_RTOL = 1e-8
+#: JSBSim's trim (FGPropulsion::GetSteadyState) leaves the engine's power and the propeller's equal
+#: to round-off (propeller-power-ftlbps / power-hp / 550 = 1 + 2e-16 at 50 m/s); our rpm and thrust
+#: then agree with its to 7e-16 at 30-60 m/s (measured). The bound: the suite's float64 reference rtol.
+JSBSIM_STEADY_RTOL = RTOL["float64"]
 
 
 def _file(propeller=None, engine=None, units=None, **propulsion):
