@@ -229,6 +229,50 @@ def _elements():
     return els
 
 
+#: which propeller the file gets: "table" (propC8v's tables and the IO-360's power, jaxflight.core.propulsion)
+#: or "simple" (the constant-efficiency eta P / V model with a momentum-theory static thrust)
+PROPELLER = "table"
+
+
+def _fmt(values):
+    return "[" + ", ".join(f"{x:.6g}" for x in values) + "]"
+
+
+def _simple_propulsion(eng):
+    return ["[propulsion]",
+            "# 180 hp [POH][JSB]; eta 0.8 (typical; propC8v's J C_T / C_P at J 0.8-1.0 [JSB]); static thrust by",
+            "# momentum theory, 84 in propeller [JSB], figure of merit 0.7 [McC]",
+            f"power = {eng['power']:.6g}",
+            f"static_thrust = {eng['static_thrust']:.6g}",
+            f"propeller_efficiency = {eng['propeller_efficiency']:.6g}",
+            f"throttle_exponent = {eng['throttle_exponent']:.6g}",
+            f"propeller_exponent = {eng['propeller_exponent']:.6g}",
+            f"thrust_lapse = {eng['thrust_lapse']:.6g}", ""]
+
+
+def _table_propulsion():
+    rpm0, rpm1 = ENGINE_RPM
+    return ["[propulsion]",
+            "# The table propeller (jaxflight.core.propulsion): JSBSim pa28's propC8v at its 27 deg coarse stop,",
+            "# where pa28 as loaded flies (fcs/advance-cmd-norm = 0), and its IO-360 (engIO360C) [JSB].",
+            "[propulsion.propeller]",
+            'description = "propC8v (Clark Y, 84 in) at 27 deg [JSB]; J = 0 repeats J = 0.1 '
+            '(JSBSim clamps its tables)"',
+            f"diameter = {PROP_DIAMETER_IN / 12.0:.6g}",
+            f"advance_ratio = {_fmt(PROPC8V_J)}",
+            f"thrust_coefficient = {_fmt(PROPC8V_CT27)}",
+            f"power_coefficient = {_fmt(PROPC8V_CP27)}",
+            f"inertia = {PROP_INERTIA_SLUG_FT2 * LB_PER_SLUG:.6g}  # 1.8 slug ft^2 [JSB]",
+            "sense = 1  # [JSB] pa28.xml",
+            "position = [" + ", ".join(f"{c:.6g}" for c in _design(THRUSTER_IN)) + "]  # the thruster [JSB]",
+            "[propulsion.engine]",
+            'description = "IO-360 [JSB engIO360C]: 180 hp at 2700 rpm, idle 550 rpm; '
+            'constant full-throttle torque [McC]"',
+            f"rpm = {_fmt([rpm0, rpm1])}",
+            f"power = {_fmt([POWER_HP * rpm0 / rpm1, POWER_HP])}",
+            'density_lapse = "gagg_ferrar"', ""]
+
+
 def pa28_toml() -> str:
     """The aircraft file text (nothing fitted)."""
     eng = ENGINE
@@ -242,15 +286,7 @@ def pa28_toml() -> str:
         'description = "Piper PA-28-180 element model: public geometry, NACA 65(2)-415 / 0012 sections, '
         'no fitted parameter"',
         "", "[units]", 'length = "ft"', 'mass = "lb"', 'force = "lbf"', 'angle = "deg"', 'power = "hp"', "",
-        "[propulsion]",
-        "# 180 hp [POH][JSB]; eta 0.8 (typical; propC8v's J C_T / C_P at J 0.8-1.0 [JSB]); static thrust by",
-        "# momentum theory, 84 in propeller [JSB], figure of merit 0.7 [McC]",
-        f"power = {eng['power']:.6g}",
-        f"static_thrust = {eng['static_thrust']:.6g}",
-        f"propeller_efficiency = {eng['propeller_efficiency']:.6g}",
-        f"throttle_exponent = {eng['throttle_exponent']:.6g}",
-        f"propeller_exponent = {eng['propeller_exponent']:.6g}",
-        f"thrust_lapse = {eng['thrust_lapse']:.6g}", ""]
+        ] + (_table_propulsion() if PROPELLER == "table" else _simple_propulsion(eng))
     ch, dn, upd = AILERON
     out.append(_table_toml("naca652415_aileron", NACA652415, flap_rows(NACA652415, ch, dn, upd),
                            f"NACA 65(2)-415 [A&vD] with a plain aileron c_f/c = {ch} [Ander]: down row +{dn} deg, "

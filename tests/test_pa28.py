@@ -11,8 +11,8 @@ from pathlib import Path
 import jax
 import numpy as np
 import pytest
-from tolerances import (PA28_FILE_RTOL, PA28_JSBSIM_TRIM_ALPHA_DEG, PA28_JSBSIM_TRIM_THRUST_RTOL,
-                        PA28_PRODUCT_OF_INERTIA_REL)
+from tolerances import (PA28_FILE_RTOL, PA28_JSBSIM_TRIM_ALPHA_DEG, PA28_JSBSIM_TRIM_THROTTLE,
+                        PA28_JSBSIM_TRIM_THRUST_RTOL, PA28_PRODUCT_OF_INERTIA_REL)
 
 import jaxflight as jf
 
@@ -63,7 +63,7 @@ def test_file_validates_and_carries_its_sources(pa28):
     elevator = CONTROL_AXES.index("elevator")
     assert np.all(np.asarray(pa28.incidence_mix)[4:6, elevator] != 0.0)
     assert np.all(np.asarray(pa28.deflection_mix)[4:6] == 0.0)
-    assert float(pa28.power) > 0.0 and float(pa28.max_thrust) == 0.0
+    assert pa28.propeller is not None and float(pa28.power) == 0.0 and float(pa28.max_thrust) == 0.0
     assert load_aircraft(path).num_elements == 10
 
 
@@ -130,30 +130,47 @@ def _jsbsim_trim(jsbsim, airspeed):
     fdm["propulsion/set-running"] = -1
     fdm["simulation/do_simple_trim"] = 1
     return dict(alpha_deg=fdm["aero/alpha-deg"], elevator_deg=math.degrees(fdm["fcs/elevator-pos-rad"]),
-                thrust=fdm["propulsion/engine/thrust-lbs"] * 4.4482216152605)
+                throttle=fdm["fcs/throttle-cmd-norm"], thrust=fdm["propulsion/engine/thrust-lbs"] * 4.4482216152605)
 
 
 @pytest.mark.parametrize("index", [1, 2])
 def test_trim_against_jsbsim(pa28, trims, index):
     """Level trim at 45 and 50 m/s, 1000 m, against JSBSim's pa28 (skipped without JSBSim)."""
     jsbsim = pytest.importorskip("jsbsim")
-    from jaxflight.core.aero import propeller_thrust
-
     ref = _jsbsim_trim(jsbsim, SPEEDS[index])
     alpha = math.degrees(float(trims.alpha[index]))
     assert abs(alpha - ref["alpha_deg"]) < PA28_JSBSIM_TRIM_ALPHA_DEG
     assert np.sign(float(trims.controls.elevator[index])) == np.sign(ref["elevator_deg"])
-    with jax.enable_x64(True):
-        sigma = float(jf.ISA().density(ALTITUDE)) / float(jf.ISA().density(0.0))
-        thrust = float(propeller_thrust(pa28, trims.controls.throttle[index], SPEEDS[index])) * sigma ** float(
-            pa28.thrust_lapse)
-    assert thrust == pytest.approx(ref["thrust"], rel=PA28_JSBSIM_TRIM_THRUST_RTOL)
+    assert abs(float(trims.controls.throttle[index]) - ref["throttle"]) < PA28_JSBSIM_TRIM_THROTTLE
+    assert float(trims.thrust[index]) == pytest.approx(ref["thrust"], rel=PA28_JSBSIM_TRIM_THRUST_RTOL)
 
 
 def test_cli_simulate_takes_aircraft_pa28(tmp_path):
     from jaxflight.cli import main
 
-    assert main(["simulate", "--aircraft", "pa28", "--airspeed", "46", "--pitch", "2.3", "--throttle", "0.45",
+    assert main(["simulate", "--aircraft", "pa28", "--airspeed", "46", "--pitch", "2.3", "--throttle", "0.8",
                  "--elevator", "-0.16", "--duration", "2", "--dt", "0.02", "--no-plot", "--out", str(tmp_path)]) == 0
     table = np.load(tmp_path / "trajectory.npz")
     assert np.all(np.isfinite(table["altitude"])) and abs(float(table["airspeed"][0, -1]) - 46.0) < 2.0
+
+
+def test_propeller_is_jsbsim_propc8v_at_its_coarse_stop(pa28):
+    """The table propeller's C_T(J), C_P(J) against propC8v.xml's 27 deg column, diameter and inertia."""
+    path = _pa28_xml().parents[2] / "engine" / "propC8v.xml"
+    root = ET.parse(path).getroot()
+
+    def column(name, pitch):
+        table = next(t for t in root.iter("table") if t.get("name") == name)
+        rows = [line.split() for line in table.findtext("tableData").strip().splitlines()]
+        col = [float(x) for x in rows[0]].index(pitch) + 1
+        return {float(r[0]): float(r[col]) for r in rows[1:]}
+
+    assert float(root.findtext("maxpitch")) == 27.0
+    prop = pa28.propeller
+    j = np.asarray(prop.advance_ratio)
+    for name, ours in (("C_THRUST", prop.thrust_coefficient), ("C_POWER", prop.power_coefficient)):
+        ref = column(name, 27.0)
+        expected = [ref[round(max(x, 0.1), 2)] for x in j]  # J = 0 repeats J = 0.1, as JSBSim clamps
+        np.testing.assert_allclose(np.asarray(ours), expected, rtol=PA28_FILE_RTOL)
+    assert float(prop.diameter) == pytest.approx(float(root.findtext("diameter")) * IN, rel=PA28_FILE_RTOL)
+    assert float(prop.inertia) == pytest.approx(float(root.findtext("ixx")) * SLUG * FT * FT, rel=PA28_FILE_RTOL)

@@ -82,12 +82,16 @@ PA28_JSBSIM_TRIM_ALPHA_DEG = 2.5
 #: Its trimmed thrust (= drag in level flight) against JSBSim's: public-data parasite drag against the
 #: reference's CD0 + CDgear (0.049 on 160 ft^2): measured 31 % low at 46 m/s, 24 % at 52 m/s, 1000 m.
 PA28_JSBSIM_TRIM_THRUST_RTOL = 0.35
+#: Its trimmed throttle against JSBSim's (both on propC8v's 27 deg tables; the engine here has a constant
+#: full-throttle torque, JSBSim's its manifold-pressure model): measured 0.10 low at 46 m/s, 0.055 at 50 m/s.
+PA28_JSBSIM_TRIM_THROTTLE = 0.15
 
 __all__ = ["ACMI_ANGLE_ATOL_DEG", "ACMI_DECIMALS", "ACMI_POSITION_ATOL_M", "CODEGEN_LOADS_RTOL",
            "CODEGEN_ROLLOUT_RTOL",
            "F32_IDENTITY", "F32_SHORT_CHAIN", "F64_IDENTITY", "F64_JACOBIAN_MODES", "F64_REORDERED", "F64_SHORT_CHAIN",
            "FINITE_DIFFERENCE_ATOL", "FINITE_DIFFERENCE_RTOL", "FIT_PREDICTION_ATOL", "PA28_FILE_RTOL",
-           "PA28_JSBSIM_TRIM_ALPHA_DEG", "PA28_JSBSIM_TRIM_THRUST_RTOL", "PA28_PRODUCT_OF_INERTIA_REL", "RTOL", "ROUNDOFF",
+           "PA28_JSBSIM_TRIM_ALPHA_DEG", "PA28_JSBSIM_TRIM_THROTTLE", "PA28_JSBSIM_TRIM_THRUST_RTOL",
+           "PA28_PRODUCT_OF_INERTIA_REL", "RTOL", "ROUNDOFF",
            "SIX_DIGITS_ATOL", "tol"]
 
 # --- lifting-line factors per loading (tests/test_lifting_line.py) ------------------------------
