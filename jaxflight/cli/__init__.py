@@ -85,7 +85,8 @@ AIRCRAFT_HELP = "a shipped aircraft ('bourg', 'bourg-seed', 'c172', 'pa28') or t
 
 
 def aircraft_from_spec(spec: str, flag: str = "--aircraft"):
-    """The aircraft a CLI flag names: a shipped one (``bourg``, ``bourg-seed``, ``c172``, ``pa28``) or a TOML file's path."""
+    """The aircraft a CLI flag names: a shipped one (``bourg``, ``bourg-seed``, ``c172``, ``pa28``) or a TOML
+    file's path."""
     import jaxflight as jf
     from jaxflight.io.aircraft_file import SHIPPED
 

@@ -30,8 +30,8 @@ def register(subparsers) -> None:
                               description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("scenario", nargs="?", default=None, help="scenario TOML file (default: the shipped default)")
     p.add_argument("--aircraft", default=None,
-                   help="fly this aircraft instead of the scenario's: a shipped one ('bourg', 'bourg-seed', 'c172', 'pa28') "
-                        "or an aircraft TOML file (the scenario's \"trim\" values resolve to its level trim)")
+                   help="fly this aircraft instead of the scenario's: a shipped one ('bourg', 'bourg-seed', 'c172', "
+                        "'pa28') or an aircraft TOML file (the scenario's \"trim\" values resolve to its level trim)")
     p.add_argument("--n", type=int, default=DEFAULT_N, help=f"number of aircraft (default {DEFAULT_N})")
     p.add_argument("--seed", type=int, default=0, help="random seed; lane i uses fold_in(key(seed), i)")
     p.add_argument("--out", default="montecarlo_results", help="output folder (default ./montecarlo_results)")
