@@ -9,6 +9,10 @@ world x, y horizontal, z up)::
                              heading (+ nose right) [rad], aerospace meaning
          x_w, y_w, h)        world position [m]; h = altitude
 
+followed, for an aircraft with lag states (``State.lag``, S = ``Aircraft.num_lag``;
+``jaxflight.core.downwash``), by the downwash angle at each tail element
+eps_e [rad]: 12 + S states in all (``lag_names``), 12 for most aircraft.
+
 Inputs (5): u = (throttle, aileron, elevator, rudder, flap), as ``Controls``.
 
 ``linearize`` returns A = df/dx and B = df/du at (x0, u0) by ``jax.jacfwd``
@@ -43,10 +47,11 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from jaxflight.core import downwash
 from jaxflight.core import vecmath as m
 from jaxflight.core.aircraft import Aircraft
 from jaxflight.core.atmosphere import ISA, STANDARD_GRAVITY
-from jaxflight.core.dynamics import Flat
+from jaxflight.core.dynamics import Flat, flatten_state
 from jaxflight.core.pytree import pytree_dataclass, static_field
 from jaxflight.core.state import Controls, State, euler_from_quaternion, quaternion_from_euler
 
@@ -61,12 +66,13 @@ MODE_NAMES = ("short period", "phugoid", "roll subsidence", "spiral", "dutch rol
 class Linearization:
     """Linear model dx/dt = f(x0, u0) + A (x - x0) + B (u - u0).
 
-    Attributes:
-      A: (..., 12, 12) df/dx [1/s and mixed units, see the module doc].
-      B: (..., 12, 5) df/du.
-      x0: (..., 12) operating point (state order ``STATE_NAMES``).
+    Attributes (n = 12 + S states, S the aircraft's lag states, 0 for most):
+      A: (..., n, n) df/dx [1/s and mixed units, see the module doc].
+      B: (..., n, 5) df/du.
+      x0: (..., n) operating point (state order ``state_names``: ``STATE_NAMES``,
+        then the lag states).
       u0: (..., 5) operating inputs (order ``INPUT_NAMES``).
-      x_dot0: (..., 12) f(x0, u0): zero at straight-flight trim except dh/dt
+      x_dot0: (..., n) f(x0, u0): zero at straight-flight trim except dh/dt
         in a climb and dx_w/dt, dy_w/dt; a turn also has dpsi/dt.
       state_names, input_names: static.
     """
@@ -84,22 +90,30 @@ class Linearization:
         return jax.tree_util.tree_map(lambda a: a[index], self)
 
 
+def lag_names(aircraft: Aircraft) -> tuple:
+    """Names of the lag states of the linear model: "eps <tail element name>" each (() without)."""
+    names = aircraft.element_names
+    return tuple(f"eps {names[e] if e < len(names) else e}" for e in aircraft.downwash_tail)
+
+
 def state_to_vector(state: State):
-    """``State`` (one aircraft) -> the 12-vector (u, v, w, p, q, r, phi, theta, psi, x, y, h)."""
+    """``State`` (one aircraft) -> the 12-vector (u, v, w, p, q, r, phi, theta, psi, x, y, h), then ``lag``."""
     q = jnp.asarray(state.quaternion)
     qt = (q[..., 0], q[..., 1], q[..., 2], q[..., 3])
     v_body = m.quat_rotate_inverse(qt, m.unstack(jnp.asarray(state.velocity)))
     roll, pitch, heading = euler_from_quaternion(q)
+    lag = () if state.lag is None else m.unstack(jnp.asarray(state.lag))
     return jnp.stack([*v_body, *m.unstack(jnp.asarray(state.angular_velocity)), roll, pitch, heading,
-                      *m.unstack(jnp.asarray(state.position))], axis=-1)
+                      *m.unstack(jnp.asarray(state.position)), *lag], axis=-1)
 
 
 def vector_to_state(x) -> State:
-    """The 12-vector -> ``State`` (status 0)."""
+    """The (12 + S)-vector -> ``State`` (status 0; ``lag`` the entries after 12, None without)."""
     q = quaternion_from_euler(x[..., 6], x[..., 7], x[..., 8])
     qt = (q[..., 0], q[..., 1], q[..., 2], q[..., 3])
     v_world = m.quat_rotate(qt, (x[..., 0], x[..., 1], x[..., 2]))
-    return State(x[..., 9:12], m.stack(v_world), q, x[..., 3:6], jnp.zeros(jnp.shape(x)[:-1], jnp.int32))
+    lag = x[..., 12:] if jnp.shape(x)[-1] > 12 else None
+    return State(x[..., 9:12], m.stack(v_world), q, x[..., 3:6], jnp.zeros(jnp.shape(x)[:-1], jnp.int32), lag)
 
 
 def controls_to_vector(controls: Controls):
@@ -111,12 +125,12 @@ def vector_to_controls(u) -> Controls:
 
 
 def state_derivative(aircraft: Aircraft, x, u, atmosphere=None, gravity=STANDARD_GRAVITY):
-    """f(x, u): the 12-state derivative, one aircraft, calm air.
+    """f(x, u): the (12 + S)-state derivative, one aircraft, calm air.
 
     Args:
-      x: (12,) state (``STATE_NAMES``); u: (5,) inputs (``INPUT_NAMES``).
+      x: (12 + S,) state (``STATE_NAMES``, then the S lag states); u: (5,) inputs (``INPUT_NAMES``).
     Returns:
-      (12,) dx/dt.
+      (12 + S,) dx/dt.
     """
     from jaxflight.analysis.trimming import rigid_body_derivative
 
@@ -127,12 +141,12 @@ def state_derivative(aircraft: Aircraft, x, u, atmosphere=None, gravity=STANDARD
     v_body = (x[0], x[1], x[2])
     omega = (x[3], x[4], x[5])
     v_world = m.quat_rotate(q, v_body)
-    y = Flat((x[9], x[10], x[11]), v_world, q, omega)
+    y = Flat((x[9], x[10], x[11]), v_world, q, omega, tuple(x[12 + s] for s in range(aircraft.num_lag)))
     rate, _, _, _, _ = rigid_body_derivative(aircraft, y, vector_to_controls(u), atmosphere, gravity)
     a_body = m.quat_rotate_inverse(q, rate.velocity)
     v_dot = m.add(a_body, m.scale(-1.0, m.cross(omega, v_body)))
     _, euler_dot = jax.jvp(lambda qq: jnp.stack(euler_from_quaternion(qq)), (q_arr,), (jnp.stack(rate.quaternion),))
-    return jnp.stack([*v_dot, *rate.omega, euler_dot[0], euler_dot[1], euler_dot[2], *rate.position])
+    return jnp.stack([*v_dot, *rate.omega, euler_dot[0], euler_dot[1], euler_dot[2], *rate.position, *rate.lag])
 
 
 def _linearize_one(aircraft, x0, u0, atmosphere, gravity):
@@ -159,7 +173,10 @@ _linearize_jitted = None
 
 def linearize(aircraft: Aircraft, point, controls: Controls | None = None, *, atmosphere=None,
               gravity=STANDARD_GRAVITY) -> Linearization:
-    """A and B of the 12-state model at a trim result or at (state, controls), batched or not.
+    """A and B of the (12 + S)-state model at a trim result or at (state, controls), batched or not.
+
+    A ``State`` without lag states given for an aircraft with them is taken
+    at their steady values (``downwash.with_lag``).
 
     Args:
       aircraft: one ``Aircraft``.
@@ -184,11 +201,15 @@ def linearize(aircraft: Aircraft, point, controls: Controls | None = None, *, at
     dtype = jnp.result_type(float)
     aircraft = jax.tree_util.tree_map(lambda a: jnp.asarray(a, dtype), aircraft)
     atmosphere = ISA() if atmosphere is None else atmosphere
+    if aircraft.num_lag and state.lag is None:
+        steady = downwash.with_lag(aircraft, flatten_state(state)).lag
+        state = state.replace(lag=jnp.stack(jnp.broadcast_arrays(*steady), axis=-1))
+    nx = 12 + aircraft.num_lag
     x0 = state_to_vector(state).astype(dtype)
     u0 = controls_to_vector(controls).astype(dtype)
     batch = x0.shape[:-1]
     u0 = jnp.broadcast_to(u0, batch + (len(INPUT_NAMES),))
-    xf, uf = x0.reshape(-1, 12), u0.reshape(-1, 5)
+    xf, uf = x0.reshape(-1, nx), u0.reshape(-1, 5)
     n = xf.shape[0]
     if n == 0:
         raise ValueError("linearize: empty batch")
@@ -199,7 +220,8 @@ def linearize(aircraft: Aircraft, point, controls: Controls | None = None, *, at
     pad = lambda a: jnp.concatenate([a, jnp.broadcast_to(a[:1], (size - n,) + a.shape[1:])]) if size > n else a
     g = jnp.asarray(gravity, dtype)
     a, b, xdot = (v[:n] for v in _linearize_batch(aircraft, pad(xf), pad(uf), atmosphere, g))
-    return Linearization(a.reshape(batch + (12, 12)), b.reshape(batch + (12, 5)), x0, u0, xdot.reshape(batch + (12,)))
+    return Linearization(a.reshape(batch + (nx, nx)), b.reshape(batch + (nx, 5)), x0, u0, xdot.reshape(batch + (nx,)),
+                         state_names=STATE_NAMES + lag_names(aircraft))
 
 
 @dataclass(frozen=True)
@@ -217,8 +239,8 @@ class Mode:
       period: 2 pi / damped_frequency [s] (inf for a real root).
       time_to_half: ln 2 / -Re lambda [s] for a decaying mode, else None.
       time_to_double: ln 2 / Re lambda [s] for a growing mode, else None.
-      longitudinal: fraction of the (scaled) eigenvector in u, w, q, theta.
-      eigenvector: (8,) complex, over (u, v, w, p, q, r, phi, theta).
+      longitudinal: fraction of the (scaled) eigenvector's rigid-body part in u, w, q, theta.
+      eigenvector: (8 + S,) complex, over (u, v, w, p, q, r, phi, theta), then the S lag states.
     """
 
     name: str
@@ -256,13 +278,20 @@ def _mode(name, lam, vec, longitudinal):
 def modes(lin: Linearization) -> list[Mode]:
     """The classic modes of one (unbatched) linearisation, sorted long. then lat., fast to slow.
 
+    With S lag states the eigenvalues are those of the (8 + S)-square block
+    (u, v, w, p, q, r, phi, theta and the lag states), so the lags act on the
+    classic modes; the S roots whose eigenvectors lie most in the lag states
+    are reported last, as "downwash lag" (each about -V / l_t).
+
     Raises:
       ValueError: for a batched ``Linearization`` (use ``lin.point(i)``).
     """
     a_full = np.asarray(lin.A, dtype=np.float64)
-    if a_full.shape != (12, 12):
+    if a_full.ndim != 2 or a_full.shape[0] != a_full.shape[1] or a_full.shape[0] < 12:
         raise ValueError(f"modes: needs one point, got A of shape {a_full.shape}; use lin.point(i)")
-    a = a_full[:8, :8]
+    num_lag = a_full.shape[0] - 12
+    keep = list(range(8)) + list(range(12, 12 + num_lag))
+    a = a_full[np.ix_(keep, keep)]
     speed = float(np.linalg.norm(np.asarray(lin.x0)[:3]))
     lams, vecs = np.linalg.eig(a)
     # one representative per root or conjugate pair
@@ -287,13 +316,22 @@ def modes(lin: Linearization) -> list[Mode]:
                 vec = vecs[:, i]
         else:
             lam, vec = complex(lam.real, 0.0), vecs[:, i]
-        scale = np.ones(8)
+        scale = np.ones(8 + num_lag)
         scale[[0, 1, 2]] = 1.0 / max(speed, 1e-9)
         scale[[3, 4, 5]] = 1.0 / max(abs(lam), 1e-9)
         sv = np.abs(vec * scale) ** 2
-        lon = sv[list(LONGITUDINAL)].sum() / max(sv.sum(), 1e-300)
-        roots.append(dict(lam=complex(lam), vec=vec, mult=mult, lon=lon))
-    # the four most longitudinal roots (counting pairs twice) are longitudinal
+        lon = sv[list(LONGITUDINAL)].sum() / max(sv[:8].sum(), 1e-300)
+        lag = sv[8:].sum() / max(sv.sum(), 1e-300)
+        roots.append(dict(lam=complex(lam), vec=vec, mult=mult, lon=lon, lag=lag))
+    # the S roots (counting pairs twice) most in the lag states are the lag modes
+    roots.sort(key=lambda d: -d["lag"])
+    count, lag_modes = 0, []
+    while count < num_lag and roots:
+        d = roots.pop(0)
+        lag_modes.append(_mode("downwash lag" if d["mult"] == 1 else "downwash lag (oscillatory)", d["lam"],
+                               d["vec"], d["lon"]))
+        count += d["mult"]
+    # of the others, the four most longitudinal roots (counting pairs twice) are longitudinal
     roots.sort(key=lambda d: -d["lon"])
     count, lon_roots, lat_roots = 0, [], []
     for d in roots:
@@ -325,7 +363,7 @@ def modes(lin: Linearization) -> list[Mode]:
     order = {"roll subsidence": 0, "dutch roll": 1, "dutch roll (aperiodic)": 1, "roll-spiral (coupled)": 2,
              "spiral": 3}
     lat.sort(key=lambda md: (order.get(md.name, 4), -md.natural_frequency))
-    return out + lat
+    return out + lat + sorted(lag_modes, key=lambda md: -md.natural_frequency)
 
 
 def format_modes(mode_list: list[Mode]) -> str:

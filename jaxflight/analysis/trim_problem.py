@@ -7,6 +7,13 @@ rudder, t), seven residual components (the body accelerations relative to a
 steady turn and the lateral specific force), and the smooth tanh
 reparametrisation x(z) of the bounded unknowns.
 
+An aircraft's lag states (``State.lag``: the downwash at the tail) are not
+unknowns: the residual evaluates the state with their steady values,
+eps = (d eps / d alpha) alpha_w, an explicit function of the unknowns alpha
+(and of nothing the loads compute), where d eps / dt = 0 exactly
+(``jaxflight.core.downwash``). The implicit derivative of the trim is that of
+the same seven equations.
+
 Everything here is written for ONE point (batch with ``jax.vmap``).
 """
 
@@ -18,7 +25,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from jaxflight.core import status
+from jaxflight.core import downwash, status
 from jaxflight.core import vecmath as m
 from jaxflight.core.aircraft import Aircraft
 from jaxflight.core.atmosphere import ISA, STANDARD_GRAVITY
@@ -229,6 +236,8 @@ def evaluate(aircraft: Aircraft, cond: TrimConditions, atmosphere, alpha, beta, 
     """Residual (7,) and diagnostics at physical unknowns, one point."""
     theta, y = steady_flight_state(cond.airspeed, cond.altitude, cond.flight_path_angle, alpha, beta, bank,
                                    turn_rate)
+    # lag states (if any) at their steady values, where their rates vanish (``downwash.steady_lag``)
+    y = downwash.with_lag(aircraft, y)
     controls = Controls(throttle=throttle, aileron=aileron, elevator=elevator, rudder=rudder, flap=cond.flap)
     rate, force_b, _, stall, _ = rigid_body_derivative(aircraft, y, controls, atmosphere, cond.gravity)
     v_body = m.quat_rotate_inverse(y.quaternion, y.velocity)

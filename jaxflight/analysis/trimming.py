@@ -103,7 +103,7 @@ from jaxflight.analysis.trim_problem import (
     trim_residual,
 )
 from jaxflight.analysis.trim_solvers import METHODS, SOLVERS, implicit_solution
-from jaxflight.core import status
+from jaxflight.core import downwash, status
 from jaxflight.core import vecmath as m
 from jaxflight.core.aero import thrust_force
 from jaxflight.core.aircraft import Aircraft
@@ -190,8 +190,9 @@ def _finish_point(aircraft, cond, atmosphere, z_star, residual, converged, *, mo
     lift = m.add(specific, m.scale(-along, v_body))  # its part normal to the flight path
     lift_g = jnp.sqrt(m.dot(lift, lift)) / cond.gravity
     residual = jax.lax.stop_gradient(residual)
+    lag = downwash.with_lag(aircraft, y).lag  # the steady lag states (none for most aircraft)
     state = State(m.stack(y.position), m.stack(y.velocity), jnp.stack(y.quaternion, axis=-1), m.stack(y.omega),
-                  jnp.zeros((), jnp.int32))
+                  jnp.zeros((), jnp.int32), jnp.stack(lag) if lag else None)
     zero = jnp.zeros_like(alpha)
     return dict(state=state, controls=controls, residual=jnp.max(jnp.abs(residual)), residual_vector=residual,
                 alpha=alpha, beta=beta, pitch=theta, bank_angle=bank + zero, turn_rate=turn_rate + zero,

@@ -22,6 +22,7 @@ from jaxflight.core import vecmath as m
 from jaxflight.core.aircraft import Aircraft
 from jaxflight.core.atmosphere import SEA_LEVEL_DENSITY
 from jaxflight.core.dispersion import Dispersion
+from jaxflight.core.downwash import check_lag
 from jaxflight.core.element_rule import summed_element_loads
 from jaxflight.core.elements import element_params
 from jaxflight.core.state import Controls
@@ -98,7 +99,7 @@ def propeller_thrust(aircraft: Aircraft, throttle, airspeed):
 
 
 def body_loads(aircraft: Aircraft, v_air: m.Vec, omega: m.Vec, controls: Controls, density,
-               dispersion: Dispersion | None = None, *, kernel: str = "unrolled"):
+               dispersion: Dispersion | None = None, *, kernel: str = "unrolled", lag: tuple = ()):
     """Aerodynamic plus thrust force and moment in the body frame, for one aircraft.
 
     Args:
@@ -110,6 +111,9 @@ def body_loads(aircraft: Aircraft, v_air: m.Vec, omega: m.Vec, controls: Control
       dispersion: this lane's ``Dispersion`` from the nominal aircraft, or None.
       kernel: "unrolled" (default, the fastest step) or "vectorised" (faster
         to compile; same numbers to rounding, same derivative).
+      lag: S-tuple of () lag states of an aircraft with them (``Aircraft.num_lag``):
+        the downwash angle at each tail element [rad] (``jaxflight.core.downwash``);
+        () for an aircraft without.
     Returns:
       force: 3-tuple, body frame, aerodynamic + thrust [N];
       moment: 3-tuple, body frame, about the CG [N m];
@@ -123,6 +127,9 @@ def body_loads(aircraft: Aircraft, v_air: m.Vec, omega: m.Vec, controls: Control
     """
     u = clipped_controls(controls)
     surfaces = (u.aileron, u.elevator, u.rudder, u.flap)
+    if aircraft.num_lag or lag:
+        check_lag(aircraft, tuple(lag))
+        surfaces = (*surfaces, *lag)  # read through ``elements.with_lag_columns``
     thrust = thrust_force(aircraft, u.throttle, density, v_air[0])
     if dispersion is not None and dispersion.thrust_scale is not None:
         thrust = thrust * dispersion.thrust_scale

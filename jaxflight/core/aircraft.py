@@ -87,6 +87,12 @@ class Aircraft:
         element's (chord, normal) plane, atan2(-v.n, v.c); "seed": the seed's
         asin(d.n) with d = -v/|v| the drag direction (the two differ as soon
         as there is spanwise flow, e.g. in sideslip).
+      downwash_wing: indices of the elements that make the wing whose
+        downwash the tail feels (``jaxflight.core.downwash``); () without a
+        downwash lag.
+      downwash_tail: indices of the elements downstream of that wing, each
+        with one downwash-lag state (``State.lag``, S = len(downwash_tail));
+        (): none, and the state has no lag leaves at all.
     """
 
     element_mass: jnp.ndarray
@@ -116,6 +122,8 @@ class Aircraft:
     element_names: tuple = static_field(default=())
     angle_of_attack: str = static_field(default="flow_plane")
     control_pattern: tuple | None = static_field(default=None)
+    downwash_wing: tuple = static_field(default=())
+    downwash_tail: tuple = static_field(default=())
 
     def __post_init__(self):
         # Recomputed whenever both mixes are concrete (E, 4) arrays; kept as given otherwise
@@ -123,6 +131,11 @@ class Aircraft:
         pattern = control_pattern(self.incidence_mix, self.deflection_mix)
         if pattern is not None:
             object.__setattr__(self, "control_pattern", pattern)
+
+    @property
+    def num_lag(self) -> int:
+        """S, the number of downwash-lag states (one per tail element; static, 0 without)."""
+        return len(self.downwash_tail)
 
     @property
     def num_elements(self) -> int:

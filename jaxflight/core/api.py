@@ -17,7 +17,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from jaxflight.core import checkpointing, integrators
+from jaxflight.core import checkpointing, downwash, integrators
 from jaxflight.core import vecmath as m
 from jaxflight.core.aircraft import Aircraft
 from jaxflight.core.atmosphere import ISA, STANDARD_GRAVITY
@@ -83,7 +83,7 @@ def loads(aircraft: Aircraft, state: State, controls: Controls, *, atmosphere=No
       gravity: [m/s^2] along world -z.
     """
     atmosphere = ISA() if atmosphere is None else atmosphere
-    y = flatten_state(state)
+    y = downwash.with_lag(aircraft, flatten_state(state), _wind_tuple(wind))
     _, d = derivative(aircraft, y, controls, atmosphere, _wind_tuple(wind), gravity, dispersion)
     weight = dispersed_mass_properties(aircraft, dispersion)[0] * gravity
     force_world = m.quat_rotate(y.quaternion, d.force_body)
@@ -103,7 +103,9 @@ def validate_inputs(state: State, dt) -> None:
         return
     if not np.all(np.asarray(dt) > 0) or not np.all(np.isfinite(np.asarray(dt))):
         raise ValueError(f"dt must be a finite time step > 0 [s], got {dt}")
-    for field in ("position", "velocity", "quaternion", "angular_velocity"):
+    for field in ("position", "velocity", "quaternion", "angular_velocity", "lag"):
+        if getattr(state, field) is None:
+            continue
         value = np.asarray(getattr(state, field))
         if not np.all(np.isfinite(value)):
             bad = np.argwhere(~np.isfinite(value))[0]
@@ -123,8 +125,8 @@ def _step_impl(aircraft, state, controls, dt, wind, atmosphere, gravity, dispers
 
 
 def _step_body(aircraft, state, controls, dt, wind, atmosphere, gravity, dispersion, *, integrator):
-    y = flatten_state(state)
     wind_t = _wind_tuple(wind)
+    y = downwash.with_lag(aircraft, flatten_state(state), wind_t)
     y_new, _ = advance(aircraft, y, controls, jnp.where(dt > 0.0, dt, 0.0), wind=wind_t, atmosphere=atmosphere,
                        integrator=integrator, gravity=gravity, dispersion=dispersion)
     inputs_ok = all_finite(controls) & all_finite(wind_t)

@@ -8,6 +8,8 @@ each component is one contiguous batch vector.
   d velocity / dt = R(q) F_body / m + g                       (world, g = -9.80665 z)
   d q / dt        = 0.5 q * (0, omega)                        (body -> world)
   d omega / dt    = I^-1 (M - omega x (I omega))              (body, Euler's equations)
+  d eps_e / dt    = ((d eps / d alpha) alpha_w - eps_e) V / l_t,e   (the S lag states, if any:
+                                                                 ``jaxflight.core.downwash``)
 """
 
 from __future__ import annotations
@@ -16,6 +18,7 @@ from typing import NamedTuple
 
 import jax.numpy as jnp
 
+from jaxflight.core import downwash
 from jaxflight.core import vecmath as m
 from jaxflight.core.aero import body_loads
 from jaxflight.core.aircraft import Aircraft
@@ -25,12 +28,18 @@ from jaxflight.core.state import Controls, State
 
 
 class Flat(NamedTuple):
-    """A state as component tuples: position, velocity (3-tuples), quaternion (4-tuple), omega (3-tuple)."""
+    """A state as component tuples: position, velocity (3-tuples), quaternion (4-tuple), omega (3-tuple).
+
+    ``lag``: an S-tuple of () arrays, the aircraft's lagged aerodynamic states
+    (``State.lag``; the downwash at each tail element [rad]); () for an
+    aircraft without them, which then has no leaves there at all.
+    """
 
     position: tuple
     velocity: tuple
     quaternion: tuple
     omega: tuple
+    lag: tuple = ()
 
 
 def flatten_state(state: State) -> Flat:
@@ -41,15 +50,18 @@ def flatten_state(state: State) -> Flat:
     into ``State`` arrays then reads; without it XLA:CPU fuses the whole
     backward step into the concatenate, once per output component.
     """
+    lag = () if state.lag is None else m.unstack(jnp.asarray(state.lag))
     parts = (*m.unstack(state.position), *m.unstack(state.velocity), *m.unstack(state.quaternion),
-             *m.unstack(state.angular_velocity))
+             *m.unstack(state.angular_velocity), *lag)
     parts = m.materialize(*parts)
-    return Flat(parts[0:3], parts[3:6], parts[6:10], parts[10:13])
+    return Flat(parts[0:3], parts[3:6], parts[6:10], parts[10:13], tuple(parts[13:]))
 
 
 def unflatten_state(flat: Flat, status) -> State:
+    """The ``State`` of a ``Flat`` one (``lag`` None when the flat state has no lag components)."""
+    lag = jnp.stack(jnp.broadcast_arrays(*flat.lag), axis=-1) if flat.lag else None
     return State(m.stack(flat.position), m.stack(flat.velocity),
-                 jnp.stack(jnp.broadcast_arrays(*flat.quaternion), axis=-1), m.stack(flat.omega), status)
+                 jnp.stack(jnp.broadcast_arrays(*flat.quaternion), axis=-1), m.stack(flat.omega), status, lag)
 
 
 def inertia_times(matrix, v: m.Vec) -> m.Vec:
@@ -135,11 +147,13 @@ def derivative(aircraft: Aircraft, y: Flat, controls: Controls, atmosphere, wind
     v_air_body = m.quat_rotate_inverse(q, v_air_world)
     density = atmosphere.density(y.position[2])
     force_b, moment_b, stall, alphas = body_loads(aircraft, v_air_body, y.omega, controls, density, dispersion,
-                                               kernel=loads_kernel)
+                                               kernel=loads_kernel, lag=y.lag)
     mass, inertia_scale = mass_and_inertia_scale(aircraft, dispersion)
     rate = rigid_body_rates(y, force_b, moment_b, mass, aircraft.inertia, aircraft.inertia_inv, gravity,
                             inertia_scale)
     airspeed = m.safe_sqrt(m.dot(v_air_world, v_air_world), 0.0)
+    if aircraft.num_lag:  # the downwash lag at the tail (``jaxflight.core.downwash``); nothing without it
+        rate = rate._replace(lag=downwash.lag_rates(aircraft, y.lag, v_air_body, airspeed))
     diagnostics = Diagnostics(force_b, moment_b, stall, tuple(alphas), airspeed, density,
                               force_b[2] / (mass * STANDARD_GRAVITY))
     return rate, diagnostics

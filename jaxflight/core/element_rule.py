@@ -40,7 +40,8 @@ def summed_element_loads(params: ElementParams, v_air, omega, surfaces, density,
 
     Args:
       params: ``ElementParams`` with leading axis E.
-      v_air, omega: 3-tuples [m/s], [rad/s]; surfaces: 4-tuple (clipped);
+      v_air, omega: 3-tuples [m/s], [rad/s]; surfaces: 4-tuple (clipped), then the S
+        lag states [rad] of an aircraft with them (``elements.with_lag_columns``);
       density: () [kg/m^3]; force0: 3-tuple added to the force [N].
     Returns:
       force (3-tuple) [N], moment (3-tuple) [N m], alphas (list of E () [deg]),
@@ -238,17 +239,19 @@ def _condition_jvp(params: ElementParams, condition, force0, condition_t, t_f0):
         force, moment = tuple(f0 + s for f0, s in zip(force0, sums[:3])), sums[3:6]
         alphas, stall_out = [alpha[e] for e in range(num)], jnp.max(stall, axis=0)
 
-    # the tangent: v_air (3), omega (3), surfaces (4), density, copied to the E elements
+    # the tangent: v_air (3), omega (3), surfaces (4 controls, then any lag states), density, copied to the E
+    # elements
     t_v, t_w, t_s, t_rho = condition_t
     t_in = [_instantiate(t, x) for t, x in zip((*t_v, *t_w, *t_s, t_rho), (*condition[0], *condition[1],
                                                                            *condition[2], condition[3]))]
     t_e = m.spread(num, *t_in)
     r = element_arms(params)
     dve = m.add(tuple(t_e[0:3]), m.cross(tuple(t_e[3:6]), r))
-    ds = t_e[6:10]
+    n_s = len(t_s)
+    ds = t_e[6:6 + n_s]
     d_turn = sum(params.incidence_mix[:, j] * ds[j] for j in range(len(ds)))
     d_defl = sum(params.deflection_mix[:, j] * ds[j] for j in range(len(ds)))
-    local_t = [(dv_x, dve[0]), (dv_y, dve[1]), (dv_z, dve[2]), (dturn, d_turn), (ddefl, d_defl), (drho, t_e[10])]
+    local_t = [(dv_x, dve[0]), (dv_y, dve[1]), (dv_z, dve[2]), (dturn, d_turn), (ddefl, d_defl), (drho, t_e[6 + n_s])]
     d_f = tuple(sum(col[0][c] * t for col, t in local_t) for c in range(3))
     d_alpha = sum(col[1] * t for col, t in local_t)
     d_sums = sum_over_elements(*d_f, *m.cross(r, d_f))

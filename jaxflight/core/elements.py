@@ -33,6 +33,7 @@ from typing import Any
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 
 from jaxflight.core import vecmath as m
 from jaxflight.core.aircraft import Aircraft
@@ -125,11 +126,41 @@ def element_params(aircraft: Aircraft, dispersion: Dispersion | None = None, ker
         raise ValueError(f"kernel={kernel!r}: use one of {', '.join(KERNELS)}")
     normal0, chord0 = aircraft.element_axes()
     disp = {} if dispersion is None else {f: getattr(dispersion, f) for f in (*DISPERSION_FIELDS, "cg_offset")}
-    return ElementParams(r=aircraft.r, normal0=normal0, chord0=chord0, incidence_mix=aircraft.incidence_mix,
-                         deflection_mix=aircraft.deflection_mix, area=aircraft.area, table=aircraft.tables,
+    incidence_mix, deflection_mix, pattern = with_lag_columns(aircraft)
+    return ElementParams(r=aircraft.r, normal0=normal0, chord0=chord0, incidence_mix=incidence_mix,
+                         deflection_mix=deflection_mix, area=aircraft.area, table=aircraft.tables,
                          stall_alpha=aircraft.stall_alpha, stall_check=aircraft.stall_check,
                          lifting_line=lifting_line_terms(aircraft.tables), seed_angle=aircraft.angle_of_attack == "seed", kernel=kernel,
-                         control_terms=aircraft.control_pattern, **disp)
+                         control_terms=pattern, **disp)
+
+
+def with_lag_columns(aircraft: Aircraft):
+    """The control mixes and pattern with one more column per lag state (S = ``Aircraft.num_lag``).
+
+    The loads read the lag states as extra "surfaces" after the four controls
+    (``aero.body_loads``): column 4 + s turns tail element ``downwash_tail[s]``
+    by its downwash angle eps_s [rad] (incidence +eps: angle of attack -eps;
+    ``jaxflight.core.downwash``) and deflects no flap. Without lag states the
+    aircraft's own arrays and pattern, untouched.
+
+    Returns:
+      (incidence_mix (E, 4 + S), deflection_mix (E, 4 + S), control_pattern or None).
+    """
+    tail = aircraft.downwash_tail
+    if not tail:
+        return aircraft.incidence_mix, aircraft.deflection_mix, aircraft.control_pattern
+    num, width = aircraft.incidence_mix.shape[0], aircraft.incidence_mix.shape[1]
+    dtype = jnp.result_type(aircraft.incidence_mix)
+    turns = np.zeros((num, len(tail)))
+    for s, e in enumerate(tail):
+        turns[e, s] = 1.0
+    incidence_mix = jnp.concatenate([aircraft.incidence_mix, jnp.asarray(turns, dtype)], axis=1)
+    deflection_mix = jnp.concatenate([aircraft.deflection_mix, jnp.zeros((num, len(tail)), dtype)], axis=1)
+    pattern = aircraft.control_pattern
+    if pattern is not None:
+        extra = {e: width + s for s, e in enumerate(tail)}
+        pattern = tuple((turn + ((extra[e],) if e in extra else ()), defl) for e, (turn, defl) in enumerate(pattern))
+    return incidence_mix, deflection_mix, pattern
 
 
 def element_view(params: ElementParams, e: int) -> ElementParams:

@@ -1,5 +1,8 @@
 """Time integrators for the rigid body: explicit Euler (the seed's), semi-implicit Euler, RK4.
 
+They integrate every component of the ``Flat`` state, the lag states
+(``Flat.lag``, none for most aircraft) included.
+
 Each takes ``f(y) -> (dy/dt, aux)`` on ``Flat`` states and returns
 ``(y_after_dt, aux)``: the state after ``dt`` with the quaternion renormalised
 to unit length, and the ``aux`` of the first evaluation, at the state at the
@@ -55,7 +58,8 @@ def semi_implicit(f, y: Flat, dt):
     rate_new = kinematic_rates(moved)
     position = _axpy(dt, rate_new.position, y.position)
     quaternion = _axpy(dt, rate_new.quaternion, y.quaternion)
-    return _finish(Flat(position, velocity, quaternion, omega)), aux
+    lag = _axpy(dt, rate.lag, y.lag)  # the lag states (if any): explicit, like the velocities
+    return _finish(Flat(position, velocity, quaternion, omega, lag)), aux
 
 
 def rk4(f, y: Flat, dt):

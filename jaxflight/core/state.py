@@ -40,6 +40,12 @@ class State:
       angular_velocity: (3,) body-frame angular velocity (p, q, r) [rad/s]
         (about body x forward, y port, z up).
       status: () int32 status bits (``STATUS_*``), or None before the first step.
+      lag: (S,) the aircraft's lagged aerodynamic states, or None when it has
+        none (S = ``Aircraft.num_lag`` = 0: no leaves at all). Today: the
+        downwash angle at each tail element [rad], positive turning the flow
+        down (``jaxflight.core.downwash``). A state without it, given to an
+        aircraft with S > 0, starts from the steady values
+        (``downwash.with_lag``).
     """
 
     position: jax.Array
@@ -47,6 +53,7 @@ class State:
     quaternion: jax.Array
     angular_velocity: jax.Array
     status: jax.Array | None = None
+    lag: jax.Array | None = None
 
 
 @pytree_dataclass
@@ -110,11 +117,14 @@ def euler_from_quaternion(q):
 
 
 def initial_state(*, altitude=1000.0, airspeed=50.0, roll=0.0, pitch=0.0, heading=0.0,
-                  flight_path_angle=0.0, position_xy=(0.0, 0.0), angular_velocity=(0.0, 0.0, 0.0)) -> State:
+                  flight_path_angle=0.0, position_xy=(0.0, 0.0), angular_velocity=(0.0, 0.0, 0.0),
+                  lag=None) -> State:
     """A convenient starting state (angles in radians, SI units; scalars or arrays of one shape).
 
     The velocity has magnitude ``airspeed`` along the heading, climbing at
-    ``flight_path_angle``; attitude from (roll, pitch, heading).
+    ``flight_path_angle``; attitude from (roll, pitch, heading). ``lag``: the
+    lagged states (..., S) or None (an aircraft with lag states then starts
+    from their steady values: ``jaxflight.core.downwash.with_lag``).
     """
     altitude = jnp.asarray(altitude, dtype=jnp.result_type(float))
     shape = jnp.broadcast_shapes(*(jnp.shape(v) for v in (altitude, airspeed, roll, pitch, heading, flight_path_angle)))
@@ -124,5 +134,8 @@ def initial_state(*, altitude=1000.0, airspeed=50.0, roll=0.0, pitch=0.0, headin
     velocity = jnp.stack([horizontal * jnp.cos(heading), -horizontal * jnp.sin(heading), airspeed * jnp.sin(gamma)], -1)
     position = jnp.stack([bc(position_xy[0]), bc(position_xy[1]), altitude], -1)
     omega = jnp.broadcast_to(jnp.asarray(angular_velocity, altitude.dtype), shape + (3,))
+    if lag is not None:
+        lag = jnp.asarray(lag, altitude.dtype)
+        lag = jnp.broadcast_to(lag, shape + jnp.shape(lag)[-1:])
     return State(position, velocity, quaternion_from_euler(roll, pitch, heading), omega,
-                 jnp.zeros(shape, jnp.int32))
+                 jnp.zeros(shape, jnp.int32), lag)

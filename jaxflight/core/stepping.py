@@ -29,7 +29,7 @@ from typing import Any, NamedTuple
 import jax
 import jax.numpy as jnp
 
-from jaxflight.core import checkpointing, integrators
+from jaxflight.core import checkpointing, downwash, integrators
 from jaxflight.core import vecmath as m
 from jaxflight.core.aircraft import Aircraft
 from jaxflight.core.atmosphere import ISA, STANDARD_GRAVITY
@@ -251,8 +251,12 @@ class StepOutput(NamedTuple):
 
 
 def start(flight: Flight, state: State) -> Carry:
-    """The initial ``Carry`` of a lane from its ``State``."""
-    y = flatten_state(state)
+    """The initial ``Carry`` of a lane from its ``State``.
+
+    An aircraft with lag states given a ``State`` without them starts from
+    their steady values in calm air (``downwash.with_lag``).
+    """
+    y = downwash.with_lag(flight.aircraft, flatten_state(state))
     monitor = () if flight.monitor is None else flight.monitor.init(y)
     return Carry(y, status_of(state), flight.controller.init(y), flight.environment.init(y), monitor)
 

@@ -15,6 +15,9 @@ Format (see ``jaxflight/data/bourg.toml`` for a full example)::
       power = "hp"     # optional: W (default) | kW | hp, for propulsion.power
     [aerodynamics]     # optional
     angle_of_attack = "flow_plane"  # or "seed": the seed's asin(d . n) (jaxflight.core.aero)
+    # optional: the wing's downwash at the tail, lagged by l_t / V (jaxflight.core.downwash):
+    # one state per tail element; d eps / d alpha and l_t come from the geometry and tables
+    # downwash = { wing = ["port wing", "starboard wing"], tail = ["port elevator", "starboard elevator"] }
     [propulsion]       # one engine or both (their thrusts add)
     max_thrust = 3000.0           # the seed's constant-thrust engine (force unit)
     thrust_lapse = 1.0            # optional, thrust ~ (rho / rho_SL)^thrust_lapse (both engines)
@@ -69,7 +72,8 @@ POWER_UNITS = {"W": 1.0, "kW": 1000.0, "hp": 745.69987158227022}  # mechanical h
 _TOP_FIELDS = {"name", "description", "units", "aerodynamics", "propulsion", "tables", "elements"}
 _UNIT_FIELDS = {"length": LENGTH_UNITS, "mass": MASS_UNITS, "force": FORCE_UNITS, "angle": ANGLE_UNITS}
 _OPTIONAL_UNIT_FIELDS = {"power": (POWER_UNITS, "W")}
-_AERODYNAMICS_FIELDS = {"angle_of_attack", "description"}
+_AERODYNAMICS_FIELDS = {"angle_of_attack", "description", "downwash"}
+_DOWNWASH_FIELDS = {"wing", "tail", "description"}
 _PROPULSION_FIELDS = {"max_thrust", "thrust_lapse", "power", "static_thrust", "propeller_efficiency",
                       "throttle_exponent", "propeller_exponent", "description"}
 _TABLE_FIELDS = {
@@ -282,6 +286,7 @@ def aircraft_from_dict(data: dict[str, Any], source: str = "<dict>") -> Aircraft
 
     tables = stack_tables(element_tables, cols["aspect_ratio"], cols["span_efficiency"])
     stall_alpha = stall_angles(element_tables, tables)
+    wing, tail = _read_downwash(chk, aero_spec, names, element_tables, cols)
     aircraft = Aircraft(
         element_mass=np.array(cols["mass"]),
         element_position=np.stack(cols["position"]),
@@ -298,8 +303,50 @@ def aircraft_from_dict(data: dict[str, Any], source: str = "<dict>") -> Aircraft
         name=name,
         element_names=tuple(names),
         angle_of_attack=angle_of_attack,
+        downwash_wing=wing,
+        downwash_tail=tail,
     )
     return _to_jax(aircraft).with_mass_properties()
+
+
+def _read_downwash(chk: FieldChecker, aero_spec: dict, names: list, element_tables: list, cols: dict):
+    """``aerodynamics.downwash``: (wing element indices, tail element indices), () and () without it."""
+    if "downwash" not in aero_spec:
+        return (), ()
+    where = "aerodynamics.downwash."
+    spec = chk.table(aero_spec, "downwash", "aerodynamics.")
+    chk.known(spec, _DOWNWASH_FIELDS, where)
+    picked = {}
+    for key in ("wing", "tail"):
+        value = spec.get(key)
+        if not isinstance(value, list) or not value or not all(isinstance(v, str) for v in value):
+            chk.fail(f"{where}{key}", "must be a non-empty array of element names")
+        for v in value:
+            if v not in names:
+                chk.fail(f"{where}{key}", f"no element named {v!r}; elements: {', '.join(names)}")
+            if names.count(v) > 1:
+                chk.fail(f"{where}{key}", f"several elements are named {v!r}; give them distinct names")
+        if len(set(value)) != len(value):
+            chk.fail(f"{where}{key}", "names an element twice")
+        picked[key] = tuple(names.index(v) for v in value)
+    wing, tail = picked["wing"], picked["tail"]
+    if set(wing) & set(tail):
+        chk.fail(f"{where}tail", "an element cannot be both in the wing and in its downwash")
+    for e in wing:
+        if cols["aspect_ratio"][e] <= 0.0:
+            chk.fail(f"{where}wing", f"element {names[e]!r} needs an aspect_ratio (the wing's lift slope and "
+                     "d eps / d alpha = 2 C_L,alpha / (pi AR) come from it)")
+    for e in (*wing, *tail):
+        if element_tables[e] is _NO_AERO or not np.any(element_tables[e].cl):
+            chk.fail(f"{where}{'wing' if e in wing else 'tail'}", f"element {names[e]!r} has no lift table")
+    area = np.array([cols["area"][e] for e in wing])
+    x_wing = float(np.sum(area * np.array([cols["position"][e][0] for e in wing])) / np.sum(area))
+    for e in tail:
+        if cols["position"][e][0] >= x_wing:
+            chk.fail(f"{where}tail", f"element {names[e]!r} is not behind the wing's aerodynamic centre "
+                     f"(x = {cols['position'][e][0]:.4g} m, the wing's {x_wing:.4g} m): the downwash reaches "
+                     "only elements downstream")
+    return wing, tail
 
 
 def stall_angles(element_tables, tables) -> np.ndarray:

@@ -78,8 +78,14 @@ def aircraft_to_toml(aircraft: Aircraft, *, name: str | None = None, description
     if description:
         out.append(f"description = {_str(description)}")
     out += ["", "[units]", 'length = "m"', 'mass = "kg"', 'force = "N"', 'angle = "deg"', 'power = "W"', ""]
+    aero = []
     if ac.angle_of_attack != "flow_plane":
-        out += ["[aerodynamics]", f"angle_of_attack = {_str(ac.angle_of_attack)}", ""]
+        aero.append(f"angle_of_attack = {_str(ac.angle_of_attack)}")
+    if ac.downwash_tail:
+        listed = lambda idx: "[" + ", ".join(_str(names[e]) for e in idx) + "]"
+        aero.append(f"downwash = {{ wing = {listed(ac.downwash_wing)}, tail = {listed(ac.downwash_tail)} }}")
+    if aero:
+        out += ["[aerodynamics]", *aero, ""]
     out += ["[propulsion]", f"max_thrust = {_num(ac.max_thrust)}", f"thrust_lapse = {_num(ac.thrust_lapse)}"]
     if float(ac.power) > 0.0:
         out += [f"power = {_num(ac.power)}", f"static_thrust = {_num(ac.static_thrust)}",
