@@ -69,8 +69,22 @@ ACMI_POSITION_ATOL_M, ACMI_ANGLE_ATOL_DEG = 0.012, 0.0051
 #: How closely the fit's simulated outputs reproduce the measurement model on noise-free records
 #: from the same aircraft (float64 rounding through 8 s of flight), per unit of the channel's scale.
 FIT_PREDICTION_ATOL = 1e-7
+#: Downwash lag (tests/test_downwash.py). The linearised Cm_alpha_dot against the textbook's
+#: -2 a_t V_H (d eps / d alpha) l_t / c (Etkin & Reid sec. 5.8, Nelson sec. 3.5), which leaves out
+#: the tail's drag, its height above the CG and the tilt of its lift by eps: a few tenths of a percent
+#: at the seed's geometry; bounded at 2 %.
+CM_ALPHA_DOT_RTOL = 0.02
+#: The short-period root with the full lag against the quasi-steady downwash plus the textbook
+#: Cm_alpha_dot (its first-order term): the lag's higher terms, |lambda_sp l_t / V|^2 ~ 0.05 at the
+#: seed's geometry (measured 5.5 % on the real part, 0.2 % on the frequency); bounded at 10 %.
+SHORT_PERIOD_DAMPING_RTOL = 0.10
+#: RK4 against the analytic exponential of the lag under held alpha, dt << l_t / V (float64).
+LAG_EXPONENTIAL_RTOL = 1e-8
+#: Explicit Euler against RK4 over 0.5 s at dt = 1 ms: Euler's O(dt) global error on a rollout [rad].
+EULER_RK4_LAG_ATOL = 1e-4
 
-__all__ = ["ACMI_ANGLE_ATOL_DEG", "ACMI_DECIMALS", "ACMI_POSITION_ATOL_M", "CODEGEN_LOADS_RTOL",
+__all__ = ["ACMI_ANGLE_ATOL_DEG", "ACMI_DECIMALS", "ACMI_POSITION_ATOL_M", "CM_ALPHA_DOT_RTOL", "CODEGEN_LOADS_RTOL",
+           "EULER_RK4_LAG_ATOL", "LAG_EXPONENTIAL_RTOL", "SHORT_PERIOD_DAMPING_RTOL",
            "CODEGEN_ROLLOUT_RTOL",
            "F32_IDENTITY", "F32_SHORT_CHAIN", "F64_IDENTITY", "F64_JACOBIAN_MODES", "F64_REORDERED", "F64_SHORT_CHAIN",
            "FINITE_DIFFERENCE_ATOL", "FINITE_DIFFERENCE_RTOL", "FIT_PREDICTION_ATOL", "RTOL", "ROUNDOFF",

@@ -64,7 +64,7 @@ from brax.envs.base import State as EnvState
 
 from jaxflight.analysis.trim_cache import level_trim
 from jaxflight.control.autopilot import AutopilotTargets, flight_angles
-from jaxflight.core import integrators, status, stepping
+from jaxflight.core import downwash, integrators, status, stepping
 from jaxflight.core import vecmath as m
 from jaxflight.core.aircraft import Aircraft
 from jaxflight.core.atmosphere import ISA
@@ -263,6 +263,8 @@ class FlightEnv(Env):
         speed = self.wind_speed_max * jax.random.uniform(kw[0])
         steady = wind_mod.steady_wind(speed, jax.random.uniform(kw[1], minval=-math.pi, maxval=math.pi))
         flight = initial_state(**init)
+        if self.aircraft.num_lag:  # the aircraft's lag states at their steady values (the carry keeps them)
+            flight = unflatten_state(downwash.with_lag(self.aircraft, flatten_state(flight)), flight.status)
         info = {"dispersion": dispersion, "wind": steady, "turbulence_key": jax.random.key_data(k_turb)
                 if jnp.issubdtype(k_turb.dtype, jax.dtypes.prng_key) else k_turb,
                 "sim_step": jnp.zeros((), jnp.int32), **task_info}
