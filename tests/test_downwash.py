@@ -318,9 +318,11 @@ def test_zero_airspeed_is_finite(lagged):
     assert [float(x) for x in rate.lag] == [0.0, 0.0]
     nxt = jf.step(lagged, state, jf.Controls(), 0.01)
     assert int(nxt.status) == 0 and np.allclose(np.asarray(nxt.lag), 0.05)
-    g = jax.grad(lambda v, lag: jnp.sum(jf.step(lagged, state.replace(velocity=v, lag=lag), jf.Controls(), 0.01).lag)
-                 + jf.step(lagged, state.replace(velocity=v, lag=lag), jf.Controls(), 0.01).angular_velocity[1],
-                 argnums=(0, 1))(state.velocity, state.lag)
+    def pitch_and_lag(v, lag):
+        out = jf.step(lagged, state.replace(velocity=v, lag=lag), jf.Controls(), 0.01)
+        return jnp.sum(out.lag) + out.angular_velocity[1]
+
+    g = jax.grad(pitch_and_lag, argnums=(0, 1))(state.velocity, state.lag)
     assert all(np.all(np.isfinite(np.asarray(x))) for x in g)
 
 
