@@ -23,6 +23,7 @@ from jax.ad_checkpoint import checkpoint_name
 from jaxflight.core import vecmath as m
 from jaxflight.core.aircraft import Aircraft
 from jaxflight.core.dispersion import Dispersion
+from jaxflight.core.downwash import check_lag
 from jaxflight.core.element_rule import summed_element_loads
 from jaxflight.core.elements import element_params
 from jaxflight.core.propulsion import engine_thrust, propeller_loads, propeller_thrust, thrust_force
@@ -48,7 +49,7 @@ def clipped_controls(controls: Controls) -> Controls:
 
 
 def body_loads(aircraft: Aircraft, v_air: m.Vec, omega: m.Vec, controls: Controls, density,
-               dispersion: Dispersion | None = None, *, kernel: str = "unrolled"):
+               dispersion: Dispersion | None = None, *, kernel: str = "unrolled", lag: tuple = ()):
     """Aerodynamic plus thrust force and moment in the body frame, for one aircraft.
 
     Args:
@@ -60,6 +61,9 @@ def body_loads(aircraft: Aircraft, v_air: m.Vec, omega: m.Vec, controls: Control
       dispersion: this lane's ``Dispersion`` from the nominal aircraft, or None.
       kernel: "unrolled" (default, the fastest step) or "vectorised" (faster
         to compile; same numbers to rounding, same derivative).
+      lag: S-tuple of () lag states of an aircraft with them (``Aircraft.num_lag``):
+        the downwash angle at each tail element [rad] (``jaxflight.core.downwash``);
+        () for an aircraft without.
     Returns:
       force: 3-tuple, body frame, aerodynamic + thrust [N];
         (with a table propeller, moment includes its thrust-line, torque and gyroscopic moments)
@@ -74,6 +78,9 @@ def body_loads(aircraft: Aircraft, v_air: m.Vec, omega: m.Vec, controls: Control
     """
     u = clipped_controls(controls)
     surfaces = (u.aileron, u.elevator, u.rudder, u.flap)
+    if aircraft.num_lag or lag:
+        check_lag(aircraft, tuple(lag))
+        surfaces = (*surfaces, *lag)  # read through ``elements.with_lag_columns``
     thrust = engine_thrust(aircraft, u.throttle, density, v_air[0])
     thrust_scale = None if dispersion is None else dispersion.thrust_scale
     if thrust_scale is not None:
