@@ -191,6 +191,47 @@ def test_apply_parameters_sets_mass_cg_inertia():
             ft.apply_parameters(ac, {"cl_scale[nope]": 1.0})
 
 
+def test_flown_dispersion_is_the_fitted_aircraft():
+    """What the fit flies (the nominal aircraft and a ``Dispersion`` of the values,
+    ``fit_parameters.flown_model``) is the aircraft ``apply_values`` builds from its
+    elements (``with_mass_properties``): every free kind at once, CG moved by the
+    drag-carrying ballast, diagonal inertia set, control gains and table breakpoints
+    changed; the same step from several states and controls, to float64 round-off."""
+    from jaxflight.core.dispersion import apply_dispersion
+    from jaxflight.identification import fit_parameters as fp
+
+    with jax.enable_x64(True):
+        ac = jf.bourg()
+        kinds = fp.parse_free("cl_scale,cd_scale,cl_offset,cd_offset,cl_table,incidence,control_gain,thrust,mass,cg,"
+                              "inertia")
+        blocks = fp.make_blocks(ac, kinds, "auto", {}, {}, ("neutral", "down"))
+        rng = np.random.default_rng(3)
+        values = {b.kind: jax.numpy.asarray(b.nominal + 0.3 * b.scale * rng.standard_normal(len(b.labels)))
+                  for b in blocks}
+        basis = {b.kind: jax.numpy.asarray(b.basis) for b in blocks if b.basis is not None}
+        ballast = fp.ballast_index(ac)
+        fitted = fp.apply_values(ac, values, basis, ballast)
+        flown, dispersion = fp.flown_model(ac, values, basis, ballast)
+        baked = apply_dispersion(flown, dispersion)
+        np.testing.assert_allclose(float(baked.mass), float(fitted.mass), rtol=F64_IDENTITY)
+        np.testing.assert_allclose(np.asarray(baked.inertia), np.asarray(fitted.inertia), rtol=F64_IDENTITY,
+                                   atol=F64_IDENTITY * float(np.max(np.abs(fitted.inertia))))
+        np.testing.assert_allclose(np.asarray(baked.r), np.asarray(fitted.r), rtol=0, atol=F64_IDENTITY)
+        trim = jf.trim(ac, 45.0, 1000.0)
+        for k, (d_elevator, d_aileron, d_flap) in enumerate([(0.0, 0.0, 0.0), (0.2, -0.3, 0.5), (-0.4, 0.6, 0.0)]):
+            state = trim.state.replace(angular_velocity=trim.state.angular_velocity + 0.05 * k)
+            c = trim.controls
+            controls = c.replace(elevator=c.elevator + d_elevator, aileron=c.aileron + d_aileron, flap=c.flap + d_flap)
+            want = jf.step(fitted, state, controls, 0.02)
+            got = jf.step(flown, state, controls, 0.02, dispersion=dispersion)
+            for name in ("position", "velocity", "quaternion", "angular_velocity"):
+                np.testing.assert_allclose(np.asarray(getattr(got, name)), np.asarray(getattr(want, name)),
+                                           rtol=F64_IDENTITY, atol=F64_IDENTITY, err_msg=name)
+            # the step moved the state beyond round-off: the comparison sees the dispersion
+            nominal = jf.step(ac, state, controls, 0.02)
+            assert np.max(np.abs(np.asarray(nominal.angular_velocity) - np.asarray(want.angular_velocity))) > 1e-6
+
+
 def test_groups_auto_and_bad_config():
     with jax.enable_x64(True):
         ac = jf.bourg()

@@ -21,7 +21,7 @@ from jax.ad_checkpoint import checkpoint_name
 from jaxflight.core import vecmath as m
 from jaxflight.core.aircraft import Aircraft
 from jaxflight.core.atmosphere import SEA_LEVEL_DENSITY
-from jaxflight.core.dispersion import Dispersion
+from jaxflight.core.dispersion import Dispersion, control_gains
 from jaxflight.core.element_rule import summed_element_loads
 from jaxflight.core.elements import element_params
 from jaxflight.core.state import Controls
@@ -122,7 +122,8 @@ def body_loads(aircraft: Aircraft, v_air: m.Vec, omega: m.Vec, controls: Control
     (a custom JVP; see docs/gradients.md).
     """
     u = clipped_controls(controls)
-    surfaces = (u.aileron, u.elevator, u.rudder, u.flap)
+    surfaces = tuple(x if g is None else x * g
+                     for x, g in zip((u.aileron, u.elevator, u.rudder, u.flap), control_gains(dispersion)))
     thrust = thrust_force(aircraft, u.throttle, density, v_air[0])
     if dispersion is not None and dispersion.thrust_scale is not None:
         thrust = thrust * dispersion.thrust_scale

@@ -14,7 +14,14 @@ a few numbers per lane instead of a copy of every table:
   after the lookup, before the post-stall blend: for piecewise-linear tables
   this is exactly the lookup of the scaled table ``s * table + o``;
 * the incidence offset adds to the element's control-driven rotation angle,
-  which turns its normal and chord exactly as a changed ``incidence`` would.
+  which turns its normal and chord exactly as a changed ``incidence`` would;
+* control gains multiply each clipped control before the mixes, exactly as
+  scaling that control's column of ``incidence_mix`` and ``deflection_mix``;
+* an arm offset moves an element's point of action (its aerodynamic
+  reference point) without touching the mass properties;
+* an inertia offset adds a tensor to the (scaled) inertia about the lane's
+  CG (the step then reads a per-lane tensor and its inverse: set it only
+  where a scale cannot say it, as in parameter fitting).
 
 ``apply_dispersion`` bakes a dispersion into an ``Aircraft`` (the same
 numbers, to rounding: ``tests/test_core.py`` checks it), for code that needs
@@ -22,7 +29,7 @@ a plain aircraft, such as a trim of one dispersed lane.
 
 The same mechanism serves Monte Carlo (drawn per lane), domain randomisation
 in the Brax environments, and parameter fitting (the fields are the free
-variables). ``sample_dispersion(key, spec, aircraft)`` draws one lane's
+variables: ``jaxflight.identification.fit_parameters.dispersion_from_values``). ``sample_dispersion(key, spec, aircraft)`` draws one lane's
 ``Dispersion`` from a host-side ``DispersionSpec`` of distributions; the Monte
 Carlo lane and the environments' domain randomisation both call it, so a lane
 with the same key flies the same aircraft in either.
@@ -37,13 +44,14 @@ import zlib
 import jax
 import jax.numpy as jnp
 
-from jaxflight.core.aircraft import Aircraft
+from jaxflight.core.aircraft import CONTROL_AXES, Aircraft
 from jaxflight.core.pytree import pytree_dataclass
 
 #: Per-element fields of ``Dispersion`` (each (E,) when set).
 ELEMENT_FIELDS = ("cl_scale", "cl_offset", "cd_scale", "cd_offset", "incidence_offset")
-#: Whole-aircraft fields of ``Dispersion``.
-AIRCRAFT_FIELDS = ("mass_scale", "inertia_scale", "cg_offset", "thrust_scale")
+#: Whole-aircraft fields of ``Dispersion`` (``arm_offset`` is (E, 3): per element, but not a table field).
+AIRCRAFT_FIELDS = ("mass_scale", "inertia_scale", "inertia_offset", "cg_offset", "thrust_scale", "control_gain",
+                   "arm_offset")
 
 
 @pytree_dataclass
@@ -60,6 +68,15 @@ class Dispersion:
       cl_scale, cl_offset: (E,) per-element lift coefficient: C_L = s C_L,table + o.
       cd_scale, cd_offset: (E,) per-element drag coefficient: C_D = s C_D,table + o.
       incidence_offset: (E,) per-element incidence change [rad] (rigging).
+      control_gain: (4,) factor on each clipped control, in ``aircraft.CONTROL_AXES``
+        order (aileron, elevator, rudder, flap), before the mixes [-] (a tuple of 4
+        entries, each a () array or a Python float; 1.0 counts as not dispersed).
+      arm_offset: (E, 3) displacement of each element's point of action, body
+        frame [m]: its arm from the CG becomes ``r + arm_offset - cg_offset``.
+        The mass properties do not follow (they are the mass and inertia fields).
+      inertia_offset: (3, 3) symmetric tensor added to the lane's inertia about
+        its CG, body frame, after the scales [kg m^2]: inertia =
+        ``mass_scale * inertia_scale * I + inertia_offset``.
     """
 
     mass_scale: jnp.ndarray | None = None
@@ -71,6 +88,9 @@ class Dispersion:
     cd_scale: jnp.ndarray | None = None
     cd_offset: jnp.ndarray | None = None
     incidence_offset: jnp.ndarray | None = None
+    control_gain: jnp.ndarray | None = None
+    arm_offset: jnp.ndarray | None = None
+    inertia_offset: jnp.ndarray | None = None
 
     def element(self, name: str, e: int):
         """Field ``name`` of element ``e`` (a () array), or None when not dispersed.
@@ -109,6 +129,15 @@ def validate_dispersion(dispersion: Dispersion | None, num_elements: int) -> Non
     cg = dispersion.cg_offset
     if cg is not None and (len(cg) != 3 if isinstance(cg, tuple) else jnp.shape(cg)[-1:] != (3,)):
         raise ValueError(f"Dispersion.cg_offset must be (..., 3) [m], got shape {jnp.shape(dispersion.cg_offset)}")
+    gain = dispersion.control_gain
+    if gain is not None and (len(gain) if isinstance(gain, tuple) else jnp.shape(gain)[-1]) != len(CONTROL_AXES):
+        raise ValueError(f"Dispersion.control_gain must have one entry per control ({', '.join(CONTROL_AXES)})")
+    arm = dispersion.arm_offset
+    if arm is not None and jnp.shape(arm)[-2:] != (num_elements, 3):
+        raise ValueError(f"Dispersion.arm_offset must be (..., {num_elements}, 3) [m], got shape {jnp.shape(arm)}")
+    inertia = dispersion.inertia_offset
+    if inertia is not None and jnp.shape(inertia)[-2:] != (3, 3):
+        raise ValueError(f"Dispersion.inertia_offset must be (..., 3, 3) [kg m^2], got shape {jnp.shape(inertia)}")
 
 
 def mass_and_inertia_scale(aircraft: Aircraft, dispersion: Dispersion | None):
@@ -128,9 +157,48 @@ def mass_and_inertia_scale(aircraft: Aircraft, dispersion: Dispersion | None):
     return mass, scale
 
 
+def lane_inertia(aircraft: Aircraft, dispersion: Dispersion | None):
+    """(inertia (3, 3), inertia_inv (3, 3), factor () or None): what the rigid-body step reads.
+
+    Without an ``inertia_offset`` this is the nominal tensor, its inverse and the
+    scalar factor of ``mass_and_inertia_scale`` (no per-lane matrix); with one, the
+    lane's own tensor about its CG, ``factor * I + inertia_offset`` [kg m^2], its
+    inverse (closed form, elementwise) and None.
+    """
+    _, scale = mass_and_inertia_scale(aircraft, dispersion)
+    if dispersion is None or dispersion.inertia_offset is None:
+        return aircraft.inertia, aircraft.inertia_inv, scale
+    inertia = aircraft.inertia if scale is None else aircraft.inertia * scale
+    inertia = inertia + jnp.asarray(dispersion.inertia_offset)
+    return inertia, inverse3(inertia), None
+
+
+def inverse3(a):
+    """The inverse of a (..., 3, 3) matrix by its adjugate (elementwise: vectorises over lanes, no LAPACK call)."""
+    c = lambda i, j: a[..., i % 3, j % 3]
+    cof = jnp.stack([jnp.stack([c(i + 1, j + 1) * c(i + 2, j + 2) - c(i + 1, j + 2) * c(i + 2, j + 1)
+                                for j in range(3)], -1) for i in range(3)], -2)
+    det = jnp.sum(a[..., 0, :] * cof[..., 0, :], axis=-1)
+    return jnp.swapaxes(cof, -1, -2) / det[..., None, None]
+
+
+def control_gains(dispersion: Dispersion | None):
+    """The 4 control factors (aileron, elevator, rudder, flap) of a lane, each None (not dispersed) or a ()."""
+    if dispersion is None or dispersion.control_gain is None:
+        return (None,) * len(CONTROL_AXES)
+    gain = dispersion.control_gain
+    out = []
+    for j in range(len(CONTROL_AXES)):
+        g = gain[j] if isinstance(gain, tuple) else gain[..., j]
+        out.append(None if g is None or (isinstance(g, (int, float)) and float(g) == 1.0) else g)
+    return tuple(out)
+
+
 def element_arm(aircraft: Aircraft, dispersion: Dispersion | None, e: int):
     """3-tuple: element ``e``'s position relative to the lane's CG, body frame [m]."""
     r = (aircraft.r[e, 0], aircraft.r[e, 1], aircraft.r[e, 2])
+    if dispersion is not None and dispersion.arm_offset is not None:
+        r = tuple(r[i] + dispersion.arm_offset[..., e, i] for i in range(3))
     if dispersion is None or dispersion.cg_offset is None:
         return r
     d = dispersion.cg_offset
@@ -154,8 +222,13 @@ def dispersed_mass_properties(aircraft: Aircraft, dispersion: Dispersion | None)
     if scale is not None:
         inertia = inertia * scale
         inertia_inv = inertia_inv / scale
+    if dispersion.inertia_offset is not None:
+        inertia = inertia + jnp.asarray(dispersion.inertia_offset)
+        inertia_inv = inverse3(inertia)
     if dispersion.cg_offset is not None:
         r = r - _as_vector(dispersion.cg_offset)[None, :]
+    if dispersion.arm_offset is not None:
+        r = r + jnp.asarray(dispersion.arm_offset)
     return mass, inertia, inertia_inv, r
 
 
@@ -166,9 +239,9 @@ def _as_vector(v):
 def apply_dispersion(aircraft: Aircraft, dispersion: Dispersion | None) -> Aircraft:
     """The aircraft with ``dispersion`` baked into its arrays (one lane; vmap for many).
 
-    Tables are scaled (``s * table + o``), incidences offset, mass properties
-    replaced; element masses are left as they are, so call this instead of
-    ``with_mass_properties`` afterwards.
+    Tables are scaled (``s * table + o``), incidences offset, control mixes
+    scaled, mass properties and arms replaced; element masses and positions are
+    left as they are, so call this instead of ``with_mass_properties`` afterwards.
     """
     if dispersion is None:
         return aircraft
@@ -199,6 +272,10 @@ def apply_dispersion(aircraft: Aircraft, dispersion: Dispersion | None) -> Aircr
     changes["tables"] = tables
     if dispersion.incidence_offset is not None:
         changes["incidence"] = aircraft.incidence + dispersion.incidence_offset
+    gains = control_gains(dispersion)
+    if any(g is not None for g in gains):
+        gain = jnp.stack([jnp.asarray(1.0 if g is None else g, jnp.result_type(float)) for g in gains])
+        changes.update(deflection_mix=aircraft.deflection_mix * gain, incidence_mix=aircraft.incidence_mix * gain)
     return aircraft.replace(**changes)
 
 
@@ -398,5 +475,5 @@ def sample_dispersion(key, spec: DispersionSpec, aircraft: Aircraft, prefix: str
 
 
 __all__ = ["AIRCRAFT_FIELDS", "ELEMENT_FIELDS", "Dispersion", "DispersionSpec", "Distribution", "ElementGroupSpec",
-           "apply_dispersion", "dispersed_mass_properties", "draw", "element_arm", "element_entry", "group_members",
-           "mass_and_inertia_scale", "sample_dispersion", "stream_id", "validate_dispersion"]
+           "apply_dispersion", "control_gains", "dispersed_mass_properties", "draw", "element_arm", "element_entry",
+           "group_members", "inverse3", "lane_inertia", "mass_and_inertia_scale", "sample_dispersion", "stream_id", "validate_dispersion"]

@@ -20,7 +20,7 @@ from jaxflight.core import vecmath as m
 from jaxflight.core.aero import body_loads
 from jaxflight.core.aircraft import Aircraft
 from jaxflight.core.atmosphere import STANDARD_GRAVITY
-from jaxflight.core.dispersion import Dispersion, mass_and_inertia_scale
+from jaxflight.core.dispersion import Dispersion, lane_inertia, mass_and_inertia_scale
 from jaxflight.core.state import Controls, State
 
 
@@ -136,9 +136,9 @@ def derivative(aircraft: Aircraft, y: Flat, controls: Controls, atmosphere, wind
     density = atmosphere.density(y.position[2])
     force_b, moment_b, stall, alphas = body_loads(aircraft, v_air_body, y.omega, controls, density, dispersion,
                                                kernel=loads_kernel)
-    mass, inertia_scale = mass_and_inertia_scale(aircraft, dispersion)
-    rate = rigid_body_rates(y, force_b, moment_b, mass, aircraft.inertia, aircraft.inertia_inv, gravity,
-                            inertia_scale)
+    mass, _ = mass_and_inertia_scale(aircraft, dispersion)
+    inertia, inertia_inv, inertia_scale = lane_inertia(aircraft, dispersion)
+    rate = rigid_body_rates(y, force_b, moment_b, mass, inertia, inertia_inv, gravity, inertia_scale)
     airspeed = m.safe_sqrt(m.dot(v_air_world, v_air_world), 0.0)
     diagnostics = Diagnostics(force_b, moment_b, stall, tuple(alphas), airspeed, density,
                               force_b[2] / (mass * STANDARD_GRAVITY))

@@ -58,7 +58,8 @@ class ElementParams:
     rule's generic path.
 
     Fields:
-      r: (E, 3) position relative to the nominal CG, body frame [m].
+      r: (E, 3) position relative to the nominal CG, body frame [m] (with the
+        lane's ``Dispersion.arm_offset`` added, when it has one).
       normal0, chord0: (E, 3) unit normal and chord direction before any
         control rotation, body frame.
       incidence_mix: (E, 4) rotation per unit control [rad]; deflection_mix: (E, 4).
@@ -125,7 +126,10 @@ def element_params(aircraft: Aircraft, dispersion: Dispersion | None = None, ker
         raise ValueError(f"kernel={kernel!r}: use one of {', '.join(KERNELS)}")
     normal0, chord0 = aircraft.element_axes()
     disp = {} if dispersion is None else {f: getattr(dispersion, f) for f in (*DISPERSION_FIELDS, "cg_offset")}
-    return ElementParams(r=aircraft.r, normal0=normal0, chord0=chord0, incidence_mix=aircraft.incidence_mix,
+    r = aircraft.r
+    if dispersion is not None and dispersion.arm_offset is not None:  # the lane's moved points of action
+        r = r + jnp.asarray(dispersion.arm_offset, jnp.result_type(r))
+    return ElementParams(r=r, normal0=normal0, chord0=chord0, incidence_mix=aircraft.incidence_mix,
                          deflection_mix=aircraft.deflection_mix, area=aircraft.area, table=aircraft.tables,
                          stall_alpha=aircraft.stall_alpha, stall_check=aircraft.stall_check,
                          lifting_line=lifting_line_terms(aircraft.tables), seed_angle=aircraft.angle_of_attack == "seed", kernel=kernel,

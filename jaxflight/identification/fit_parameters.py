@@ -3,7 +3,8 @@
 A *block* (``ParameterBlock``) is one free kind (``cl_scale``, ``mass``, ...) with its labels,
 nominal values, normalisation scale, prior sigma, bounds and, for per-group kinds, the basis
 matrix that maps its values onto the aircraft's arrays. ``apply_values`` applies natural-unit
-values to an aircraft (traceable); ``apply_parameters`` does it by label. See
+values to an aircraft (traceable: the fitted aircraft); ``flown_model`` says the same values as a
+``Dispersion`` over the nominal aircraft (what the fit flies); ``apply_parameters`` does it by label. See
 ``jaxflight.identification.fitting`` for the table of kinds.
 """
 
@@ -18,6 +19,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from jaxflight.core.aircraft import CONTROL_AXES, Aircraft, mass_properties
+from jaxflight.core.dispersion import Dispersion
 
 FREE_KINDS = ("cl_scale", "cd_scale", "cl_offset", "cd_offset", "cl_table", "cd_table", "incidence",
               "control_gain", "thrust", "mass", "cg", "inertia")
@@ -218,10 +220,13 @@ def make_blocks(ac: Aircraft, free: tuple, groups, priors: Mapping, bounds: Mapp
             labels = [f"control_gain[{CONTROL_AXES[j]}]" for j in used]
             nominal = np.ones(len(used))
         elif kind == "thrust":
+            # basis: (1, 1), the factor from the value to Dispersion.thrust_scale (see flown_model)
             if float(ac.max_thrust) > 0.0:  # the seed's constant-thrust engine: its full-throttle thrust [N]
                 labels, nominal = ["max_thrust"], np.array([float(ac.max_thrust)])
+                has_propeller = float(ac.static_thrust) > 0.0 and float(ac.power) > 0.0
+                basis = None if has_propeller else np.array([[1.0 / float(ac.max_thrust)]])
             else:  # a propeller: one factor on its power and static thrust (thrust x factor at every speed)
-                labels, nominal = ["thrust_scale"], np.array([1.0])
+                labels, nominal, basis = ["thrust_scale"], np.array([1.0]), np.array([[1.0]])
         elif kind == "mass":
             labels, nominal = ["mass"], np.array([float(ac.mass)])
         elif kind == "cg":
@@ -289,6 +294,81 @@ def apply_values(ac: Aircraft, values: dict, basis: dict, ballast: int) -> Aircr
     return ac.replace(element_mass=m, element_position=pos, element_inertia=loc).with_mass_properties()
 
 
+def flown_model(ac: Aircraft, values: dict, basis: dict, ballast: int) -> tuple[Aircraft, Dispersion]:
+    """(aircraft, dispersion) that fly as ``apply_values(ac, values, basis, ballast)`` (traceable).
+
+    What the fit flies per evaluation: the nominal aircraft, unchanged, and a
+    ``Dispersion`` of the free values, so the tables and geometry stay shared
+    by every segment and perturbation (``jaxflight.core.dispersion``):
+
+    * cl/cd scales and offsets per group: ``cl_scale`` ... (E,) through the group basis;
+    * incidence: ``incidence_offset``; control_gain: ``control_gain`` (4,);
+    * thrust: ``thrust_scale`` (the propeller's factor, or max_thrust / nominal);
+    * mass, cg, inertia: ``mass_scale``, ``cg_offset`` and, when the ballast
+      element moves or changes, ``inertia_offset`` (the tensor of the moved
+      elements about the new CG, minus the scaled nominal one) and ``arm_offset``
+      (the ballast's point of action moves with its mass, as in ``apply_values``).
+
+    Two kinds are baked into the returned aircraft instead, because a Dispersion
+    cannot say them: ``cl_table`` / ``cd_table`` (a per-breakpoint change is a new
+    table, not a scale or offset of one; divided by the element's C scale so that
+    scale * (table + delta / scale) + offset = scale * table + offset + delta, the
+    order of ``apply_values``), and ``thrust`` of an aircraft with both engines
+    (``max_thrust`` alone changes, which no factor on the summed thrust says).
+    """
+    fields, tables = {}, ac.tables
+    per_group = lambda kind, neutral: neutral + (values[kind] - neutral) @ basis[kind]
+    for kind in ("cl_scale", "cd_scale"):
+        if kind in values:
+            fields[kind] = per_group(kind, 1.0)
+    for kind in ("cl_offset", "cd_offset"):
+        if kind in values:
+            fields[kind] = per_group(kind, 0.0)
+    for kind, name in (("cl_table", "cl"), ("cd_table", "cd")):
+        if kind in values:
+            delta = (values[kind] @ basis[kind]).reshape(getattr(tables, name).shape)
+            if f"{name}_scale" in fields:
+                delta = delta / fields[f"{name}_scale"][:, None, None]
+            tables = tables.replace(**{name: getattr(tables, name) + delta})
+    if tables is not ac.tables:
+        ac = ac.replace(tables=tables)
+    if "incidence" in values:
+        fields["incidence_offset"] = values["incidence"] @ basis["incidence"]
+    if "control_gain" in values:
+        fields["control_gain"] = per_group("control_gain", 1.0)
+    if "thrust" in values:
+        if "thrust" in basis:  # one engine: a factor on the thrust (max_thrust / nominal, or the propeller's)
+            fields["thrust_scale"] = (values["thrust"] @ basis["thrust"])[0]
+        else:  # both engines: max_thrust alone
+            ac = ac.replace(max_thrust=values["thrust"][0])
+    if {"mass", "cg", "inertia"} & set(values):
+        fields.update(_mass_fields(ac, values, ballast))
+    return ac, Dispersion(**fields)
+
+
+def _mass_fields(ac: Aircraft, values: dict, ballast: int) -> dict:
+    """The Dispersion fields of free mass, cg and inertia values (``apply_values``' element changes, summed up)."""
+    m, pos, loc = ac.element_mass, ac.element_position, ac.element_inertia
+    fields = {}
+    if "mass" in values:
+        s = values["mass"][0] / jnp.sum(m)
+        m, loc = m * s, loc * s
+        fields["mass_scale"] = s
+    if "cg" in values:
+        total = jnp.sum(m)
+        cg_now = jnp.sum(m[:, None] * pos, axis=0) / total
+        shift = (values["cg"] - cg_now) * total / m[ballast]
+        pos = pos.at[ballast].add(shift)
+        fields["cg_offset"] = values["cg"] - ac.cg
+        fields["arm_offset"] = jnp.zeros_like(ac.r).at[ballast].set(shift)
+    if {"cg", "inertia"} & set(values):
+        _, _, _, inertia = mass_properties(m, pos, loc)
+        if "inertia" in values:
+            inertia = inertia + jnp.diag(values["inertia"] - jnp.diagonal(inertia))
+        fields["inertia_offset"] = inertia - fields.get("mass_scale", 1.0) * ac.inertia
+    return fields
+
+
 _LABEL_KIND = {"max_thrust": "thrust", "thrust_scale": "thrust", "mass": "mass", "cg_x": "cg", "cg_y": "cg",
                "cg_z": "cg", "Ixx": "inertia", "Iyy": "inertia", "Izz": "inertia"}
 
@@ -325,4 +405,4 @@ def apply_parameters(aircraft: Aircraft, params: Mapping[str, float], *, groups=
 
 
 __all__ = ["ALIASES", "DEFAULT_BOUNDS", "DEFAULT_PRIOR", "FREE_KINDS", "FitError", "ParameterBlock", "apply_parameters",
-           "apply_values", "ballast_index", "element_groups", "make_blocks", "parse_free"]
+           "apply_values", "ballast_index", "element_groups", "flown_model", "make_blocks", "parse_free"]

@@ -3,7 +3,8 @@
 Each record is cut into segments of ``segment_length`` samples whose initial
 state z (10,) = (h, u, v, w, roll, pitch, heading, p, q, r) is a free variable
 (``state_from_z`` / ``z_from_state``); ``segment_predict`` flies one segment
-(``jaxflight.core.stepping.fly``); ``normal_equations`` assembles the cost,
+(``jaxflight.core.stepping.fly``: the nominal aircraft and a ``Dispersion`` of the values,
+``fit_parameters.flown_model``); ``normal_equations`` assembles the cost,
 J^T r and J^T J of all segments, continuity and priors included. See
 ``jaxflight.identification.fitting`` for the method.
 """
@@ -22,7 +23,7 @@ from jaxflight.core.compilation import lazy_jit
 from jaxflight.core.dynamics import unflatten_state
 from jaxflight.core.state import Controls, State, euler_from_quaternion, quaternion_from_euler
 from jaxflight.core.stepping import Flight, ScheduledControls, fly, start
-from jaxflight.identification.fit_parameters import apply_values
+from jaxflight.identification.fit_parameters import flown_model
 from jaxflight.identification.records import ANGLE_CHANNELS, CONTROL_CHANNELS, FlightRecord, measure
 
 #: the segment state z, its unit and default normalisation scale.
@@ -138,13 +139,14 @@ def segment_predict(x_ac, zn, seg, nominal, atmosphere, pdata, cfg: FitConfig):
     values = {}
     for kind, a, b in cfg.kinds:
         values[kind] = pdata["nominal"][a:b] + pdata["scale"][a:b] * x_ac[a:b]
-    ac = apply_values(nominal, values, pdata["basis"], cfg.ballast)
+    ac, dispersion = flown_model(nominal, values, pdata["basis"], cfg.ballast)
     z0 = seg["zref"] + pdata["state_scale"] * zn
     s0 = state_from_z(z0)
     L, k = cfg.segment_length, cfg.substeps
     u = seg["controls"]
     sched = Controls(*(jnp.repeat(u[:, i], k) for i in range(len(CONTROL_CHANNELS))))
-    flight = Flight(aircraft=ac, controller=ScheduledControls(sched), atmosphere=atmosphere, dt=seg["dt"] / k,
+    flight = Flight(aircraft=ac, dispersion=dispersion, controller=ScheduledControls(sched), atmosphere=atmosphere,
+                    dt=seg["dt"] / k,
                     integrator=cfg.integrator, loads_kernel="vectorised")
     # The accelerometers read the force of each sample's first step (its loads at the sample's
     # state and controls), kept from the rollout rather than computed a second time.
@@ -155,7 +157,7 @@ def segment_predict(x_ac, zn, seg, nominal, atmosphere, pdata, cfg: FitConfig):
     ctl = Controls(*(u[:, i] for i in range(len(CONTROL_CHANNELS))))
     force = None if force is None else tuple(f[:, 0] for f in force)  # (L,) each: sample j's first step
     pred = jax.vmap(lambda s, c, f: measure(ac, s.replace(status=None), c, cfg.channels, atmosphere=atmosphere,
-                                            force_body=f))(pts, ctl, force)
+                                            force_body=f, dispersion=dispersion))(pts, ctl, force)
     end = jax.tree_util.tree_map(lambda a: a[L - 1], traj)
     return pred, z_from_state(end)
 

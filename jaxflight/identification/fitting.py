@@ -13,6 +13,10 @@ weighted least squares over *multiple-shooting segments*:
   channel (angles wrapped), plus continuity residuals (state at the end of
   segment j minus z of segment j + 1) / ``continuity_sigma``, plus priors
   (parameter - nominal) / prior sigma;
+* every segment flies the nominal aircraft with a ``Dispersion`` of the free
+  values (``fit_parameters.flown_model``): the tables stay shared by all
+  segments and perturbations, and the fitted ``Aircraft`` is built from its
+  elements once, at the end (``apply_values``);
 * all segments of all records are simulated at once (``jax.vmap``); the
   Jacobian of each segment with respect to the aircraft parameters and its own
   initial state comes from ``jax.jacfwd`` through the rollout, and the normal

@@ -375,7 +375,8 @@ def wrap_angle(x):
     return jnp.arctan2(jnp.sin(x), jnp.cos(x))
 
 
-def measure(aircraft, state, controls, channels: Iterable[str], *, atmosphere=None, wind=None, force_body=None):
+def measure(aircraft, state, controls, channels: Iterable[str], *, atmosphere=None, wind=None, force_body=None,
+            dispersion=None):
     """The output channels of one aircraft in one state (what its sensors would read, noise-free).
 
     Args:
@@ -408,8 +409,11 @@ def measure(aircraft, state, controls, channels: Iterable[str], *, atmosphere=No
         values["roll"], values["pitch"], values["heading"] = euler_from_quaternion(state.quaternion)
     if need & {"ax", "ay", "az"}:
         if force_body is None:
-            force_body = loads(aircraft, state, controls, atmosphere=atmosphere, wind=wind).force_body
-        f = jnp.stack([jnp.asarray(x) for x in force_body]) / aircraft.mass
+            force_body = loads(aircraft, state, controls, atmosphere=atmosphere, wind=wind,
+                               dispersion=dispersion).force_body
+        mass = aircraft.mass if dispersion is None or dispersion.mass_scale is None else \
+            aircraft.mass * dispersion.mass_scale
+        f = jnp.stack([jnp.asarray(x) for x in force_body]) / mass
         values["ax"], values["ay"], values["az"] = f[0], -f[1], -f[2]
     values["airspeed"] = speed
     values["altitude"] = state.position[2]
