@@ -6,6 +6,15 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from tolerances import (
+    F64_CLOSED_FORM,
+    F64_IDENTITY,
+    F64_LOADS_ATOL,
+    HAND_DRAG_ATOL,
+    HAND_LIFT_ATOL,
+    ISA_SEA_LEVEL_RTOL,
+    TYPED_4_DIGITS_RTOL,
+)
 
 import jaxflight as jf
 
@@ -39,21 +48,21 @@ def test_seed_worked_example_lift_and_drag(x64):
     area = 1.585 * 1.829
     q = 0.5 * 1.221 * 38.58**2
     expected_lift, expected_drag = 0.92 * q * area, 0.013 * q * area
-    assert expected_lift == pytest.approx(2423.5, abs=0.1)
-    assert expected_drag == pytest.approx(34.2, abs=0.05)
+    assert expected_lift == pytest.approx(2423.5, abs=HAND_LIFT_ATOL)
+    assert expected_drag == pytest.approx(34.2, abs=HAND_DRAG_ATOL)
 
     # Incidence 3.5 deg (the seed's sign: -3.5) and pitch 4.5 deg in level flight -> alpha = 8 deg.
     aircraft = single_panel(area, -3.5)
     state = jf.State(jnp.zeros(3), jnp.array([38.58, 0.0, 0.0]),
                      jf.quaternion_from_euler(0.0, math.radians(4.5), 0.0), jnp.zeros(3))
     out = jf.loads(aircraft, state, jf.Controls(), atmosphere=jf.ConstantAtmosphere(1.221))
-    assert float(out.alpha_deg[0]) == pytest.approx(8.0, abs=1e-9)
+    assert float(out.alpha_deg[0]) == pytest.approx(8.0, abs=F64_CLOSED_FORM)
     aero_world = out.force + jnp.array([0.0, 0.0, float(aircraft.mass) * 9.80665])
     lift, drag = float(aero_world[2]), float(-aero_world[0])
-    assert lift == pytest.approx(expected_lift, rel=1e-9)
-    assert drag == pytest.approx(expected_drag, rel=1e-9)
+    assert lift == pytest.approx(expected_lift, rel=F64_CLOSED_FORM)
+    assert drag == pytest.approx(expected_drag, rel=F64_CLOSED_FORM)
     assert abs(lift - 2412.8) > 5.0 and abs(drag - 35.6) > 1.0  # not the seed's slips
-    assert float(aero_world[1]) == pytest.approx(0.0, abs=1e-9)
+    assert float(aero_world[1]) == pytest.approx(0.0, abs=F64_LOADS_ATOL)
 
 
 def test_mass_properties_match_independent_calculation(bourg64):
@@ -77,20 +86,20 @@ def test_mass_properties_match_independent_calculation(bourg64):
     tensor = np.array([[ixx, -ixy, -ixz], [-ixy, iyy, -iyz], [-ixz, -iyz, izz]])
     slug, ft = 14.593902937206364, 0.3048
     assert total == pytest.approx(67.71)
-    np.testing.assert_allclose(float(bourg64.mass), total * slug, rtol=1e-12)
-    np.testing.assert_allclose(np.asarray(bourg64.cg), np.array(cg) * ft, rtol=1e-12, atol=1e-12)
-    np.testing.assert_allclose(np.asarray(bourg64.inertia), tensor * slug * ft**2, rtol=1e-12, atol=1e-9)
-    np.testing.assert_allclose(np.asarray(bourg64.inertia_inv) @ np.asarray(bourg64.inertia), np.eye(3), atol=1e-12)
+    np.testing.assert_allclose(float(bourg64.mass), total * slug, rtol=F64_IDENTITY)
+    np.testing.assert_allclose(np.asarray(bourg64.cg), np.array(cg) * ft, rtol=F64_IDENTITY, atol=F64_IDENTITY)
+    np.testing.assert_allclose(np.asarray(bourg64.inertia), tensor * slug * ft**2, rtol=F64_IDENTITY, atol=F64_LOADS_ATOL)
+    np.testing.assert_allclose(np.asarray(bourg64.inertia_inv) @ np.asarray(bourg64.inertia), np.eye(3), atol=F64_IDENTITY)
     r = np.asarray(bourg64.r) / ft
-    np.testing.assert_allclose(r, np.array(pos) - np.array(cg), atol=1e-9)
+    np.testing.assert_allclose(r, np.array(pos) - np.array(cg), atol=F64_LOADS_ATOL)
 
 
 def test_element_normals_follow_incidence_and_dihedral(bourg64):
     normal, chord = bourg64.element_axes()
     inc = math.radians(-3.5)
-    np.testing.assert_allclose(np.asarray(normal[0]), [math.sin(inc), 0.0, math.cos(inc)], atol=1e-12)
-    np.testing.assert_allclose(np.asarray(normal[6]), [0.0, 1.0, 0.0], atol=1e-12)  # the fin, dihedral 90
-    np.testing.assert_allclose(np.sum(np.asarray(normal) * np.asarray(chord), -1), 0.0, atol=1e-12)
+    np.testing.assert_allclose(np.asarray(normal[0]), [math.sin(inc), 0.0, math.cos(inc)], atol=F64_IDENTITY)
+    np.testing.assert_allclose(np.asarray(normal[6]), [0.0, 1.0, 0.0], atol=F64_IDENTITY)  # the fin, dihedral 90
+    np.testing.assert_allclose(np.sum(np.asarray(normal) * np.asarray(chord), -1), 0.0, atol=F64_IDENTITY)
 
 
 def _level_state(speed=50.0, altitude=1000.0, beta=0.0):
@@ -113,7 +122,7 @@ def test_seed_fin_table_jumps_at_zero_sideslip(x64):
     left = jf.loads(seed, _level_state(beta=-1e-7), jf.Controls())
     q_s = 0.5 * float(right.density) * 50.0**2 * float(seed.area[6])
     jump = float(right.force[1] - left.force[1])
-    assert abs(jump) == pytest.approx(0.32 * q_s, rel=1e-3)
+    assert abs(jump) == pytest.approx(0.32 * q_s, rel=TYPED_4_DIGITS_RTOL)
 
 
 def test_sideslip_gives_restoring_yaw_and_rudder_yaws_right(bourg64):
@@ -143,8 +152,8 @@ def test_thrust_lapse_with_density(x64):
     sea = jf.loads(bourg64, state.replace(position=jnp.array([0.0, 0.0, 0.0])), jf.Controls(throttle=1.0))
     high = jf.loads(bourg64, state.replace(position=jnp.array([0.0, 0.0, 5000.0])), jf.Controls(throttle=1.0))
     max_thrust = 3000.0 * 4.4482216152605
-    assert float(sea.force_body[0]) == pytest.approx(max_thrust, rel=1e-7)  # ISA rho(0) = 1.225 to 1e-8
-    assert float(high.force_body[0]) == pytest.approx(max_thrust * 0.7364 / 1.225, rel=1e-3)
+    assert float(sea.force_body[0]) == pytest.approx(max_thrust, rel=ISA_SEA_LEVEL_RTOL)  # ISA rho(0) = 1.225 to 1e-8
+    assert float(high.force_body[0]) == pytest.approx(max_thrust * 0.7364 / 1.225, rel=TYPED_4_DIGITS_RTOL)
     vacuum = jf.loads(bourg64, state, jf.Controls(throttle=1.0), atmosphere=jf.ConstantAtmosphere(0.0))
     np.testing.assert_allclose(np.asarray(vacuum.force_body), 0.0, atol=0.0)
 
@@ -199,4 +208,4 @@ def test_per_lane_loads_read_only_the_moving_controls_and_match_the_full_mix(bou
     fast = jax.jit(jax.vmap(lambda v, w, c: loads(params, v, w, c)))(v_air, omega, u)
     full = jax.jit(jax.vmap(lambda v, w, c: loads(params.replace(control_terms=None), v, w, c)))(v_air, omega, u)
     for a, b in zip(fast, full):
-        np.testing.assert_allclose(np.asarray(a), np.asarray(b), rtol=1e-12, atol=1e-9)
+        np.testing.assert_allclose(np.asarray(a), np.asarray(b), rtol=F64_IDENTITY, atol=F64_LOADS_ATOL)

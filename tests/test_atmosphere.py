@@ -4,6 +4,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from tolerances import ISA_TABLE_DENSITY_RTOL, ISA_TABLE_PRESSURE_RTOL, ISA_TABLE_TEMPERATURE_ATOL, TYPED_DIGITS_RTOL
 
 import jaxflight as jf
 
@@ -22,9 +23,9 @@ US1976 = [
 @pytest.mark.parametrize("h,t,p,rho", US1976)
 def test_isa_matches_us1976(x64, h, t, p, rho):
     isa = jf.ISA()
-    assert float(isa.temperature(h)) == pytest.approx(t, abs=0.01)
-    assert float(isa.pressure(h)) == pytest.approx(p, rel=2e-4)
-    assert float(isa.density(h)) == pytest.approx(rho, rel=3e-4)
+    assert float(isa.temperature(h)) == pytest.approx(t, abs=ISA_TABLE_TEMPERATURE_ATOL)
+    assert float(isa.pressure(h)) == pytest.approx(p, rel=ISA_TABLE_PRESSURE_RTOL)
+    assert float(isa.density(h)) == pytest.approx(rho, rel=ISA_TABLE_DENSITY_RTOL)
 
 
 def test_isa_is_batched_differentiable_and_continuous(x64):
@@ -38,6 +39,6 @@ def test_isa_is_batched_differentiable_and_continuous(x64):
 
 def test_constant_atmosphere_and_vacuum():
     atm = jf.ConstantAtmosphere(0.0023769 * 515.378818)  # the seed's slug/ft^3 in kg/m^3
-    assert float(atm.density(1234.0)) == pytest.approx(1.225, rel=1e-4)
+    assert float(atm.density(1234.0)) == pytest.approx(1.225, rel=TYPED_DIGITS_RTOL)
     assert float(jf.ConstantAtmosphere(0.0).density(100.0)) == 0.0
     assert jf.ConstantAtmosphere(1.0).pressure(jnp.zeros(5)).shape == (5,)

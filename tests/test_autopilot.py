@@ -6,6 +6,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from tolerances import F32_ANGLE, F32_IDENTITY, PHYSICS_SETTLED_PITCH_DEG, TRIM_SOLVER_TOL
 
 import jaxflight as jf
 from jaxflight.analysis.trim_cache import trimmed_gains
@@ -31,8 +32,8 @@ def _controls(**changes):
 
 def test_trim_point_gives_trim_controls():
     u = _controls()
-    np.testing.assert_allclose(float(u.elevator), G.trim_elevator, atol=1e-6)
-    np.testing.assert_allclose(float(u.throttle), G.trim_throttle, atol=1e-6)
+    np.testing.assert_allclose(float(u.elevator), G.trim_elevator, atol=F32_IDENTITY)
+    np.testing.assert_allclose(float(u.throttle), G.trim_throttle, atol=F32_IDENTITY)
     assert float(u.aileron) == 0.0 and float(u.rudder) == 0.0
 
 
@@ -42,9 +43,9 @@ def test_feed_forward_is_the_solvers_trim_of_the_aircraft_at_hand(x64):
     gains = trimmed_gains(heavy, 55.0, 1000.0)
     ref = jf.trim(heavy, 55.0, 1000.0)
     assert bool(ref.converged)
-    np.testing.assert_allclose(gains.trim_throttle, float(ref.controls.throttle), rtol=1e-9)
-    np.testing.assert_allclose(gains.trim_elevator, float(ref.controls.elevator), rtol=1e-9)
-    np.testing.assert_allclose(gains.trim_pitch, float(ref.pitch), rtol=1e-9)
+    np.testing.assert_allclose(gains.trim_throttle, float(ref.controls.throttle), rtol=TRIM_SOLVER_TOL)
+    np.testing.assert_allclose(gains.trim_elevator, float(ref.controls.elevator), rtol=TRIM_SOLVER_TOL)
+    np.testing.assert_allclose(gains.trim_pitch, float(ref.pitch), rtol=TRIM_SOLVER_TOL)
     # more weight at the same speed: more lift, so a higher angle of attack and more drag
     assert gains.trim_pitch > G.trim_pitch + math.radians(0.1) and gains.trim_throttle > G.trim_throttle
 
@@ -72,14 +73,14 @@ def test_anti_windup_holds_integrator_while_saturated():
     assert float(new.airspeed_integral) == 0.0
     # unsaturated: it integrates the error
     _, new = autopilot(G, state, T, **{**LEVEL, "airspeed": 54.0})
-    np.testing.assert_allclose(float(new.airspeed_integral), 1.0 * 0.01, rtol=1e-6)
+    np.testing.assert_allclose(float(new.airspeed_integral), 1.0 * 0.01, rtol=F32_IDENTITY)
 
 
 def test_flight_angles_match_euler():
     roll, pitch, heading = 0.3, -0.2, 2.5
     q = jf.quaternion_from_euler(roll, pitch, heading)
     got = flight_angles(tuple(q[i] for i in range(4)))
-    np.testing.assert_allclose([float(x) for x in got], [roll, pitch, heading], atol=2e-6)
+    np.testing.assert_allclose([float(x) for x in got], [roll, pitch, heading], atol=F32_ANGLE)
 
 
 @pytest.fixture(scope="module")
@@ -110,4 +111,4 @@ def test_holds_altitude_for_ten_minutes_in_calm_air(ten_minutes):
     assert np.max(np.abs(roll[:, 60:])) < 0.5
     # it settles at the level-flight trim it was given as feed-forward
     pitch = np.degrees(np.asarray(jf.euler_from_quaternion(final.quaternion)[1]))
-    np.testing.assert_allclose(pitch, math.degrees(G.trim_pitch), atol=0.5)
+    np.testing.assert_allclose(pitch, math.degrees(G.trim_pitch), atol=PHYSICS_SETTLED_PITCH_DEG)

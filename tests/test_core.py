@@ -4,6 +4,14 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from tolerances import (
+    F32_SHORT_CHAIN,
+    F64_IDENTITY,
+    F64_LOADS_ATOL,
+    F64_LONG_CHAIN,
+    F64_ROLLOUT,
+    F64_ROLLOUT_POSITION_ATOL,
+)
 
 import jaxflight as jf
 from jaxflight.core import stepping
@@ -11,7 +19,7 @@ from jaxflight.core.dispersion import Dispersion, apply_dispersion
 from jaxflight.core.dynamics import derivative, flatten_state
 
 #: float64 agreement of two orderings of the same arithmetic.
-TOL64 = dict(rtol=1e-10, atol=1e-9)
+TOL64 = dict(rtol=F64_LONG_CHAIN, atol=F64_LOADS_ATOL)
 
 
 def _dispersion(ac, key=0):
@@ -56,7 +64,7 @@ def test_advance_reports_the_loads_at_the_start_of_the_step(x64, integrator):
     ref = jf.loads(ac, state, u)
     np.testing.assert_allclose(jnp.stack(diag.force_body), ref.force_body, **TOL64)
     np.testing.assert_allclose(jnp.stack(diag.alpha_deg), ref.alpha_deg, **TOL64)
-    np.testing.assert_allclose(diag.airspeed, 55.0, rtol=1e-12)
+    np.testing.assert_allclose(diag.airspeed, 55.0, rtol=F64_IDENTITY)
     np.testing.assert_allclose(diag.load_factor, ref.force_body[2] / (ac.mass * 9.80665), **TOL64)
     # the step itself is the public step's
     ref_next = jf.step(ac, state, u, 0.01, integrator=integrator)
@@ -70,8 +78,8 @@ def test_rollout_with_dispersion_equals_rollout_of_the_baked_aircraft(x64):
     u = jf.Controls(throttle=0.05, elevator=0.25)
     a, _ = jf.rollout(ac, state, u, 0.01, 200, dispersion=d, integrator="rk4")
     b, _ = jf.rollout(apply_dispersion(ac, d), state, u, 0.01, 200, integrator="rk4")
-    np.testing.assert_allclose(a.position, b.position, rtol=1e-9, atol=1e-7)
-    np.testing.assert_allclose(a.quaternion, b.quaternion, rtol=1e-9, atol=1e-9)
+    np.testing.assert_allclose(a.position, b.position, rtol=F64_ROLLOUT, atol=F64_ROLLOUT_POSITION_ATOL)
+    np.testing.assert_allclose(a.quaternion, b.quaternion, rtol=F64_ROLLOUT, atol=F64_ROLLOUT)
 
 
 def test_a_fleet_is_one_aircraft_plus_per_lane_dispersions():
@@ -85,7 +93,7 @@ def test_a_fleet_is_one_aircraft_plus_per_lane_dispersions():
     for i in range(n):
         di = jax.tree_util.tree_map(lambda x: x[i], d)
         one = jf.rollout(apply_dispersion(ac, di), state, u, 0.01, 100)[0].position[2]
-        np.testing.assert_allclose(float(fleet[i]), float(one), rtol=1e-5)
+        np.testing.assert_allclose(float(fleet[i]), float(one), rtol=F32_SHORT_CHAIN)
     assert len(set(np.round(np.asarray(fleet), 3).tolist())) == n
 
 
@@ -166,9 +174,9 @@ def test_element_groups_compose():
     d = sample_dispersion(jax.random.PRNGKey(0), spec, ac)
     for e, name in enumerate(ac.element_names):
         if name in wing:
-            np.testing.assert_allclose(d.cl_scale[e], 1.1 * 0.9, rtol=1e-12)
-            np.testing.assert_allclose(d.cl_offset[e], 0.9 * 0.02 - 0.01, rtol=1e-12)
-            np.testing.assert_allclose(d.incidence_offset[e], np.radians(0.75), rtol=1e-12)
+            np.testing.assert_allclose(d.cl_scale[e], 1.1 * 0.9, rtol=F64_IDENTITY)
+            np.testing.assert_allclose(d.cl_offset[e], 0.9 * 0.02 - 0.01, rtol=F64_IDENTITY)
+            np.testing.assert_allclose(d.incidence_offset[e], np.radians(0.75), rtol=F64_IDENTITY)
         else:
             assert d.cl_scale[e] is None and d.incidence_offset[e] is None
     # the default scenario's wing C_L and C_D draws survive its incidence group

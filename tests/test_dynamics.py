@@ -6,6 +6,7 @@ from pathlib import Path
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from tolerances import CHECKCASE_TIME_ATOL, F64_IDENTITY, F64_ROLLOUT
 
 import jaxflight as jf
 
@@ -56,7 +57,7 @@ def test_nasa_atmos02_tumbling_brick_body_rates(x64, capsys):
     for path in files:
         t_ref, ref = read_rates(path)
         idx = np.rint(t_ref / 0.01).astype(int)
-        assert np.allclose(t_rk4[idx], t_ref, atol=1e-6)
+        assert np.allclose(t_rk4[idx], t_ref, atol=CHECKCASE_TIME_ATOL)
         err_rk4 = np.max(np.abs(rk4[idx] - ref))
         err_eul = np.max(np.abs(eul[idx] - ref))
         assert err_rk4 < 0.005, f"{path.name}: RK4 body rates off by {err_rk4:.2e} deg/s"
@@ -108,8 +109,8 @@ def test_ballistic_flight_matches_closed_form(bourg64, integrator):
     # Exact discrete solutions: RK4 is exact for a quadratic; Euler lags by g dt t / 2; semi-implicit leads by it.
     offset = {"rk4": 0.0, "euler": -0.5, "semi_implicit": 0.5}[integrator] * dt * t
     expected = p0 + v0 * t + gvec * (0.5 * t * t + offset)
-    np.testing.assert_allclose(np.asarray(final.position), expected, rtol=1e-12, atol=1e-9)
-    np.testing.assert_allclose(np.asarray(final.velocity), v0 + gvec * t, rtol=1e-12, atol=1e-9)
+    np.testing.assert_allclose(np.asarray(final.position), expected, rtol=F64_IDENTITY, atol=F64_ROLLOUT)
+    np.testing.assert_allclose(np.asarray(final.velocity), v0 + gvec * t, rtol=F64_IDENTITY, atol=F64_ROLLOUT)
 
 
 def test_rk4_converges_at_fourth_order(bourg64):

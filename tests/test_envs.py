@@ -13,6 +13,7 @@ import jax
 import jax.numpy as jnp
 from brax import envs as brax_envs
 from brax.envs.wrappers import training as brax_wrappers
+from tolerances import F32_SHORT_CHAIN
 
 import jaxflight.envs as E
 from jaxflight.cli import main as cli_main
@@ -77,8 +78,8 @@ def test_observation_matches_its_documented_meaning(level):
     _, reset, _ = level
     s = reset(jax.random.PRNGKey(5))
     info, fl = s.info, s.pipeline_state.flight
-    assert float(s.obs[0]) == pytest.approx((float(fl.position[2]) - float(info["target_altitude"])) / 50.0, abs=1e-5)
-    assert float(s.obs[3] ** 2 + s.obs[4] ** 2) == pytest.approx(1.0, abs=1e-5)
+    assert float(s.obs[0]) == pytest.approx((float(fl.position[2]) - float(info["target_altitude"])) / 50.0, abs=F32_SHORT_CHAIN)
+    assert float(s.obs[3] ** 2 + s.obs[4] ** 2) == pytest.approx(1.0, abs=F32_SHORT_CHAIN)
     # heading 0 at reset: cos(heading error) = cos(target heading)
     assert float(s.obs[4]) == pytest.approx(float(jnp.cos(info["target_heading"])), abs=1e-3)
 
@@ -247,7 +248,7 @@ def test_reset_air_is_the_wind_fields_air_at_start():
     w, v = q[0], q[1:]
     g = np.asarray(gust_body, np.float64)
     rotated = g + 2.0 * np.cross(v, np.cross(v, g) + w * g)  # body -> world by the unit quaternion
-    np.testing.assert_allclose(np.asarray(ps.air), np.asarray(info["wind"]) + rotated, rtol=1e-5, atol=1e-5)
+    np.testing.assert_allclose(np.asarray(ps.air), np.asarray(info["wind"]) + rotated, rtol=F32_SHORT_CHAIN, atol=F32_SHORT_CHAIN)
     assert float(np.linalg.norm(g)) > 0.1  # the draw is not zero
     speed, _, _ = E.core.air_data(fl, ps.air)
     assert 50.0 - 1e-3 <= float(speed) <= 60.0 + 1e-3  # the documented initial airspeed range, relative to the air

@@ -16,7 +16,21 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from tolerances import ACMI_ANGLE_ATOL_DEG, ACMI_DECIMALS, ACMI_POSITION_ATOL_M
+from tolerances import (
+    ACMI_ANGLE_ATOL_DEG,
+    ACMI_DECIMALS,
+    ACMI_POSITION_ATOL_M,
+    CENTRAL_DIFFERENCE_ATOL,
+    F32_ANGLE,
+    F32_IDENTITY,
+    F32_SHORT_CHAIN,
+    F64_IDENTITY,
+    FLIGHTGEAR_REPLAY_ATOL,
+    GEODETIC_ROUND_TRIP_ATOL,
+    SPHERE_VS_ELLIPSOID_RTOL,
+    VIEWER_HUD_ATOL,
+    VIEWER_Y_ATOL,
+)
 from viewer_fixtures import make_montecarlo_folder
 
 import jaxflight as jf
@@ -90,38 +104,38 @@ def test_fgnetfdm_packet_is_big_endian_radians_geodetic():
     assert net.version == 24 and net.cur_time == 1_700_000_000
     # geodetic position [rad, rad, m]: north of and west of the reference by the world x, y
     m, n = ref.radii
-    assert net.latitude == pytest.approx(math.radians(ref.latitude) + pos[0] / m, abs=1e-12)
+    assert net.latitude == pytest.approx(math.radians(ref.latitude) + pos[0] / m, abs=F64_IDENTITY)
     assert net.longitude == pytest.approx(math.radians(ref.longitude) - pos[1] / (n * math.cos(math.radians(47.25))),
-                                          abs=1e-12)
+                                          abs=F64_IDENTITY)
     assert net.altitude == pytest.approx(580.0 + pos[2]) and net.agl == pytest.approx(pos[2])
     roll, pitch, heading = (float(a) for a in jf.euler_from_quaternion(q))
-    assert (net.phi, net.theta, net.psi) == pytest.approx((roll, pitch, heading), abs=2e-6)
-    assert net.psi == pytest.approx(math.radians(30.0), abs=1e-5)  # radians, true heading
+    assert (net.phi, net.theta, net.psi) == pytest.approx((roll, pitch, heading), abs=F32_ANGLE)
+    assert net.psi == pytest.approx(math.radians(30.0), abs=F32_SHORT_CHAIN)  # radians, true heading
     ft = 1 / 0.3048
-    assert (net.v_north, net.v_east, net.v_down) == pytest.approx((vel[0] * ft, -vel[1] * ft, -vel[2] * ft), rel=1e-6)
-    assert net.climb_rate == pytest.approx(vel[2] * ft, rel=1e-6)
+    assert (net.v_north, net.v_east, net.v_down) == pytest.approx((vel[0] * ft, -vel[1] * ft, -vel[2] * ft), rel=F32_IDENTITY)
+    assert net.climb_rate == pytest.approx(vel[2] * ft, rel=F32_IDENTITY)
     alpha, beta, _ = kinematics.air_angles(q, vel)
-    assert (net.alpha, net.beta) == pytest.approx((float(alpha), float(beta)), abs=1e-6)
+    assert (net.alpha, net.beta) == pytest.approx((float(alpha), float(beta)), abs=F32_IDENTITY)
     assert (net.elevator, net.left_aileron, net.right_aileron, net.rudder, net.left_flap) == \
         pytest.approx((-0.3, 0.25, -0.25, 0.1, 1.0))
     assert net.num_engines == 1 and list(net.eng_state) == [2, 0, 0, 0]
     assert flightgear.unpack(data)["latitude"] == net.latitude
     # 1 g up in steady flight: A_Z_pilot is -g in forward-right-down axes, ft/s^2
-    assert net.A_Z_pilot == pytest.approx(-9.80665 * ft, rel=1e-6)
+    assert net.A_Z_pilot == pytest.approx(-9.80665 * ft, rel=F32_IDENTITY)
 
 
 def test_geo_mapping_inverts_and_keeps_distances():
     ref = GeoReference(37.6189, -122.375, 4.0)
     p = np.array([[3000.0, -4000.0, 800.0], [-250.0, 125.0, 0.0]])
     lon, lat, alt = ref.to_geodetic(p)
-    np.testing.assert_allclose(ref.to_world(lon, lat, alt), p, atol=1e-6)
+    np.testing.assert_allclose(ref.to_world(lon, lat, alt), p, atol=GEODETIC_ROUND_TRIP_ATOL)
     # great-circle distance on a sphere of the local mean radius: within 0.2 % of the flat distance
     r = math.sqrt(ref.radii[0] * ref.radii[1])
     la0, lo0 = math.radians(ref.latitude), math.radians(ref.longitude)
     la, lo = np.radians(lat[0]), np.radians(lon[0])
     d = 2 * r * math.asin(math.sqrt(math.sin((la - la0) / 2) ** 2 + math.cos(la0) * math.cos(la)
                                     * math.sin((lo - lo0) / 2) ** 2))
-    assert d == pytest.approx(5000.0, rel=2e-3)
+    assert d == pytest.approx(5000.0, rel=SPHERE_VS_ELLIPSOID_RTOL)
     assert lon[0] > ref.longitude  # world -y is east
     with pytest.raises(ValueError, match="--geo-ref must be LAT,LON"):
         GeoReference.parse("north")
@@ -134,7 +148,7 @@ def test_host_euler_and_euler_rates_match_the_library_and_the_motion(x64):
     q = rng.normal(size=(64, 4))
     q /= np.linalg.norm(q, axis=1, keepdims=True)
     for mine, lib in zip(kinematics.euler(q), jf.euler_from_quaternion(q)):
-        np.testing.assert_allclose(mine, np.asarray(lib), atol=1e-12)
+        np.testing.assert_allclose(mine, np.asarray(lib), atol=F64_IDENTITY)
     # Euler rates against the finite-differenced Euler angles of a tumbling aircraft
     state = jf.initial_state(altitude=1000.0, airspeed=50.0, roll=0.3, pitch=0.2, heading=0.5,
                              angular_velocity=(0.4, -0.3, 0.25))
@@ -143,7 +157,7 @@ def test_host_euler_and_euler_rates_match_the_library_and_the_motion(x64):
     angles = np.unwrap(np.stack(kinematics.euler(qs), axis=-1), axis=0)
     fd = (angles[2:] - angles[:-2]) / 2e-3
     rates = np.stack(kinematics.euler_rates(angles[1:-1, 0], angles[1:-1, 1], ws[1:-1]), axis=-1)
-    np.testing.assert_allclose(rates, fd, atol=2e-5)
+    np.testing.assert_allclose(rates, fd, atol=CENTRAL_DIFFERENCE_ATOL)
 
 
 def test_fgnetfdm_udp_round_trip_of_a_simulated_flight(tmp_path, capsys):
@@ -173,9 +187,9 @@ def test_fgnetfdm_udp_round_trip_of_a_simulated_flight(tmp_path, capsys):
     for net, k in ((first, 0), (final, -1)):
         assert net.version == 24
         pos = g.to_world(math.degrees(net.longitude), math.degrees(net.latitude), net.altitude)
-        np.testing.assert_allclose(pos, [table["x"][0, k], table["y"][0, k], table["altitude"][0, k]], atol=1e-3)
-        assert math.degrees(net.phi) == pytest.approx(table["roll_deg"][0, k], abs=1e-3)
-        assert math.degrees(net.theta) == pytest.approx(table["pitch_deg"][0, k], abs=1e-3)
+        np.testing.assert_allclose(pos, [table["x"][0, k], table["y"][0, k], table["altitude"][0, k]], atol=FLIGHTGEAR_REPLAY_ATOL)
+        assert math.degrees(net.phi) == pytest.approx(table["roll_deg"][0, k], abs=FLIGHTGEAR_REPLAY_ATOL)
+        assert math.degrees(net.theta) == pytest.approx(table["pitch_deg"][0, k], abs=FLIGHTGEAR_REPLAY_ATOL)
 
 
 # ------------------------------------------------------------------------------------------------ ACMI
@@ -346,10 +360,10 @@ def test_replay_data_of_a_simulate_folder_follows_the_trajectory(tmp_path):
     data = replay_data(load_recording(out), aircraft_geometry(jf.bourg()))
     assert data["kind"] == "simulate" and [lane["outcome"] for lane in data["lanes"]] == ["nominal", "nominal"]
     assert data["sources"]["airspeed"] == data["sources"]["alpha_deg"] == "recorded"
-    np.testing.assert_allclose(data["hud"]["altitude"], table["altitude"], atol=0.006)
-    np.testing.assert_allclose(data["hud"]["pitch_deg"], table["pitch_deg"], atol=0.006)
-    np.testing.assert_allclose(data["hud"]["airspeed"], table["airspeed"], atol=0.006)
-    np.testing.assert_allclose(np.asarray(data["position"])[..., 1], table["y"], atol=6e-4)
+    np.testing.assert_allclose(data["hud"]["altitude"], table["altitude"], atol=VIEWER_HUD_ATOL)
+    np.testing.assert_allclose(data["hud"]["pitch_deg"], table["pitch_deg"], atol=VIEWER_HUD_ATOL)
+    np.testing.assert_allclose(data["hud"]["airspeed"], table["airspeed"], atol=VIEWER_HUD_ATOL)
+    np.testing.assert_allclose(np.asarray(data["position"])[..., 1], table["y"], atol=VIEWER_Y_ATOL)
 
 
 def test_drawing_follows_the_aircraft_file(tmp_path):

@@ -12,6 +12,17 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from tolerances import (
+    CENTRAL_DIFFERENCE_FORMULA_RTOL,
+    F64_CLOSED_FORM,
+    F64_IDENTITY,
+    F64_LAST_BITS,
+    F64_LONG_CHAIN,
+    F64_REORDERED,
+    PHYSICS_GUST_DRAG_RTOL,
+    PHYSICS_PROPELLER_ASYMPTOTE_RTOL,
+    SAMPLED_FUNCTION_RTOL,
+)
 
 import jaxflight as jf
 from jaxflight.core.tables import element_coefficients
@@ -52,20 +63,20 @@ def test_lifting_line_slope_and_induced_drag(x64, aspect_ratio, efficiency):
     for alpha in (-4.0, 0.0, 3.0, 7.5):
         cl, cd = _coefficients(ac, alpha)
         expected_cl = slope * math.radians(alpha - ALPHA0)
-        assert float(cl) == pytest.approx(expected_cl, rel=1e-12)
-        assert float(cd) == pytest.approx(CD0 + expected_cl**2 * k_ind, rel=1e-12)
+        assert float(cl) == pytest.approx(expected_cl, rel=F64_IDENTITY)
+        assert float(cd) == pytest.approx(CD0 + expected_cl**2 * k_ind, rel=F64_IDENTITY)
         # the induced angle is C_L / (pi e AR): the section sees alpha - alpha_i
         section_cl = a0 * (math.radians(alpha - ALPHA0) - float(cl) * k_ind)
-        assert float(cl) == pytest.approx(section_cl, rel=1e-12)
+        assert float(cl) == pytest.approx(section_cl, rel=F64_IDENTITY)
     # zero lift stays at the section's zero-lift angle
-    assert float(_coefficients(ac, ALPHA0)[0]) == pytest.approx(0.0, abs=1e-14)
+    assert float(_coefficients(ac, ALPHA0)[0]) == pytest.approx(0.0, abs=F64_REORDERED)
 
 
 def test_without_aspect_ratio_the_section_coefficients_are_exact(x64):
     ac = _panel()
     for alpha in (-4.0, 0.0, 3.0, 7.5):
         cl, cd = _coefficients(ac, alpha)
-        assert float(cl) == A0 * (alpha - ALPHA0) or float(cl) == pytest.approx(A0 * (alpha - ALPHA0), rel=1e-15)
+        assert float(cl) == A0 * (alpha - ALPHA0) or float(cl) == pytest.approx(A0 * (alpha - ALPHA0), rel=F64_LAST_BITS)
         assert float(cd) == CD0
 
 
@@ -80,12 +91,12 @@ def test_finite_wing_moves_the_stall_and_keeps_cl_max(x64):
     k = 1.0 / (1.0 + a0 * 180.0 / math.pi / (math.pi * 0.9 * 6.0))
     stall = alpha0 + (16.0 - alpha0) / k
     assert float(ac.tables.zero_lift_alpha[0]) == pytest.approx(alpha0)
-    assert float(ac.stall_alpha[0, 1]) == pytest.approx(stall, rel=1e-12)
-    assert float(_coefficients(ac, stall)[0]) == pytest.approx(1.43, rel=1e-12)
+    assert float(ac.stall_alpha[0, 1]) == pytest.approx(stall, rel=F64_IDENTITY)
+    assert float(_coefficients(ac, stall)[0]) == pytest.approx(1.43, rel=F64_IDENTITY)
     grid = np.linspace(-5.0, 40.0, 451)
     cls = np.array([float(_coefficients(ac, a)[0]) for a in grid])
-    assert cls.max() == pytest.approx(1.43, rel=1e-3) and cls.max() <= 1.43 + 1e-12
-    assert grid[np.argmax(cls)] == pytest.approx(stall, abs=0.1)
+    assert cls.max() == pytest.approx(1.43, rel=SAMPLED_FUNCTION_RTOL) and cls.max() <= 1.43 + 1e-12
+    assert grid[np.argmax(cls)] == pytest.approx(stall, abs=grid[1] - grid[0])
 
 
 def test_flap_shift_is_reduced_like_the_slope(x64):
@@ -97,7 +108,7 @@ def test_flap_shift_is_reduced_like_the_slope(x64):
     k = 1.0 / (1.0 + A0 * 180.0 / math.pi / (math.pi * 6.0))
     for d in (0.5, 1.0):
         delta = float(_coefficients(ac, 3.0, d)[0] - _coefficients(ac, 3.0, 0.0)[0])
-        assert delta == pytest.approx(0.4 * d * k, rel=1e-12)
+        assert delta == pytest.approx(0.4 * d * k, rel=F64_IDENTITY)
 
 
 def test_finite_wing_loads_through_the_force_path(x64):
@@ -113,8 +124,8 @@ def test_finite_wing_loads_through_the_force_path(x64):
     cl = a0 / (1.0 + a0 * k_ind) * math.radians(alpha - ALPHA0)
     qs = 0.5 * 1.2 * v * v * 2.0
     aero = np.asarray(out.force) + np.array([0.0, 0.0, float(ac.mass) * 9.80665])
-    assert aero[2] == pytest.approx(qs * cl, rel=1e-10)
-    assert -aero[0] == pytest.approx(qs * (CD0 + cl * cl * k_ind), rel=1e-10)
+    assert aero[2] == pytest.approx(qs * cl, rel=F64_LONG_CHAIN)
+    assert -aero[0] == pytest.approx(qs * (CD0 + cl * cl * k_ind), rel=F64_LONG_CHAIN)
 
 
 PROP = {"power": 120.0, "static_thrust": 2400.0, "propeller_efficiency": 0.8, "throttle_exponent": 1.5,
@@ -144,14 +155,14 @@ def test_propeller_thrust_against_its_formula(x64):
         for v in (-5.0, 0.0, 10.0, 40.0, 80.0, 200.0):
             for rho in (1.225, 0.9):
                 got = float(jf.thrust_force(ac, throttle, rho, v))
-                assert got == pytest.approx(_thrust_formula(throttle, v, rho), rel=1e-12, abs=1e-12)
+                assert got == pytest.approx(_thrust_formula(throttle, v, rho), rel=F64_IDENTITY, abs=F64_IDENTITY)
     # limits: the static thrust at rest, eta P / V far above V0, never above min(T_s, eta P / V)
     v0 = 0.8 * 120e3 / 2400.0
-    assert float(jf.thrust_force(ac, 1.0, 1.225, 0.0)) == pytest.approx(2400.0, rel=1e-12)
-    assert float(jf.thrust_force(ac, 1.0, 1.225, 20 * v0)) == pytest.approx(0.8 * 120e3 / (20 * v0), rel=1e-5)
+    assert float(jf.thrust_force(ac, 1.0, 1.225, 0.0)) == pytest.approx(2400.0, rel=F64_IDENTITY)
+    assert float(jf.thrust_force(ac, 1.0, 1.225, 20 * v0)) == pytest.approx(0.8 * 120e3 / (20 * v0), rel=PHYSICS_PROPELLER_ASYMPTOTE_RTOL)
     for v in np.linspace(0.1, 5 * v0, 50):
         assert float(jf.thrust_force(ac, 1.0, 1.225, v)) <= min(2400.0, 0.8 * 120e3 / v) * (1 + 1e-12)
-    assert float(jf.thrust_force(ac, 1.0, 1.225, v0)) == pytest.approx(2400.0 * 2 ** -0.25, rel=1e-12)
+    assert float(jf.thrust_force(ac, 1.0, 1.225, v0)) == pytest.approx(2400.0 * 2 ** -0.25, rel=F64_IDENTITY)
 
 
 def test_propeller_is_continuous_at_the_static_limit_and_its_corner(x64):
@@ -180,7 +191,7 @@ def test_propeller_gradients_are_finite_everywhere(dtype):
             v = 35.0
             fd = (_thrust_formula(0.6, v + 1e-5, 1.0) - _thrust_formula(0.6, v - 1e-5, 1.0)) / 2e-5
             g = grad((jnp.asarray(0.6), jnp.asarray(1.0), jnp.asarray(v)))
-            assert float(g[2]) == pytest.approx(fd, rel=1e-7)
+            assert float(g[2]) == pytest.approx(fd, rel=CENTRAL_DIFFERENCE_FORMULA_RTOL)
         # gradients with respect to the propeller's parameters (fitting them) are finite too
         dp = jax.grad(lambda a: jf.thrust_force(a, 0.5, 1.0, 0.0))(ac)
         assert all(np.all(np.isfinite(np.asarray(x))) for x in jax.tree_util.tree_leaves(dp))
@@ -190,7 +201,7 @@ def test_constant_thrust_engine_is_unchanged(x64):
     seed = jf.bourg("seed")
     assert float(seed.power) == 0.0
     t = float(jf.thrust_force(seed, 0.4, 1.0, 55.0))
-    assert t == pytest.approx(0.4 * 3000 * 4.4482216152605 * (1.0 / 1.225), rel=1e-12)
+    assert t == pytest.approx(0.4 * 3000 * 4.4482216152605 * (1.0 / 1.225), rel=F64_IDENTITY)
 
 
 def _asin_d_dot_n(aircraft, v_body, omega):
@@ -219,7 +230,7 @@ def test_seed_angle_of_attack_is_asin_d_dot_n_in_sideslip(x64):
                          jnp.asarray(omega))
         got = np.asarray(jf.loads(seed, state, jf.Controls()).alpha_deg)
         expected = _asin_d_dot_n(seed, v_body, omega)
-        np.testing.assert_allclose(got[:7], expected[:7], rtol=0, atol=1e-9)
+        np.testing.assert_allclose(got[:7], expected[:7], rtol=0, atol=F64_CLOSED_FORM)
         chord_plane = np.asarray(jf.loads(default, state, jf.Controls()).alpha_deg)
         differs += np.max(np.abs(chord_plane[:7] - got[:7])) > 0.05
     assert differs >= 15  # the chord-plane angle is not asin(d . n) once there is sideslip
@@ -231,7 +242,7 @@ def test_seed_angle_equals_chord_plane_angle_without_spanwise_flow(x64):
     state = jf.initial_state(altitude=500.0, airspeed=45.0, pitch=0.05)
     a = np.asarray(jf.loads(seed, state, jf.Controls()).alpha_deg)
     b = np.asarray(jf.loads(flow_plane, state, jf.Controls()).alpha_deg)
-    np.testing.assert_allclose(a[:6], b[:6], atol=1e-9)  # wings and tail: flow in their (chord, normal) plane
+    np.testing.assert_allclose(a[:6], b[:6], atol=F64_CLOSED_FORM)  # wings and tail: flow in their (chord, normal) plane
 
 
 @pytest.mark.parametrize("change, field, fix", [
@@ -300,7 +311,7 @@ def test_writer_round_trips_finite_wings_propeller_and_angle_option(x64, tmp_pat
     assert back.angle_of_attack == "seed"
     for name in ("power", "static_thrust", "propeller_efficiency", "throttle_exponent", "propeller_exponent",
                  "max_thrust", "thrust_lapse"):
-        assert float(getattr(back, name)) == pytest.approx(float(getattr(ac, name)), rel=1e-15), name
+        assert float(getattr(back, name)) == pytest.approx(float(getattr(ac, name)), rel=F64_LAST_BITS), name
     np.testing.assert_allclose(back.tables.aspect_ratio, [6.5])
     np.testing.assert_allclose(back.tables.span_efficiency, [0.85])
 
@@ -330,7 +341,7 @@ def test_mean_force_in_a_vertical_gust_is_the_quasi_steady_lifting_line_value(x6
     phi2 = float(np.mean(np.arctan(gusts / v) ** 2))
     expected = 0.5 * rho * v * v * 2.0 * phi2 * (a * (1.0 - a * k_ind) - cd0 / 2.0)
     assert expected > 0.0
-    assert float(np.mean(np.asarray(fx)) - fx0) == pytest.approx(expected, rel=2e-3)
+    assert float(np.mean(np.asarray(fx)) - fx0) == pytest.approx(expected, rel=PHYSICS_GUST_DRAG_RTOL)
 
 
 def test_finite_wings_cut_the_energy_a_vertical_gust_adds(x64):

@@ -17,7 +17,7 @@ import math
 import jax
 import numpy as np
 import pytest
-from tolerances import F64_IDENTITY, F64_REORDERED, F64_SHORT_CHAIN, FIT_PREDICTION_ATOL
+from tolerances import F64_CLOSED_FORM, F64_IDENTITY, F64_REORDERED, F64_SHORT_CHAIN, FIT_PREDICTION_ATOL
 
 import jaxflight as jf
 from jaxflight.core.aero import thrust_force
@@ -403,7 +403,7 @@ def test_measure_conventions():
         trim = jf.trim(ac, 45.0, 1000.0)
         ax, az = np.asarray(rc.measure(ac, trim.state, trim.controls, ("ax", "az")))
         theta = float(trim.pitch)
-        assert (ax, az) == pytest.approx((9.80665 * math.sin(theta), -9.80665 * math.cos(theta)), rel=1e-9)
+        assert (ax, az) == pytest.approx((9.80665 * math.sin(theta), -9.80665 * math.cos(theta)), rel=F64_CLOSED_FORM)
 
 
 # ----------------------------------------------------------------------------- writer

@@ -16,6 +16,19 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 from jax.test_util import check_grads
+from tolerances import (
+    CENTRAL_DIFFERENCE_ATOL,
+    CENTRAL_DIFFERENCE_RTOL,
+    CENTRAL_DIFFERENCE_SMOOTH_RTOL,
+    DERIVATIVE_PATHS_ATOL,
+    DERIVATIVE_PATHS_RTOL,
+    F64_IDENTITY,
+    F64_JACOBIAN_MODES,
+    F64_LONG_CHAIN,
+    F64_MOMENT_ATOL,
+    F64_REORDERED,
+    F64_SHORT_CHAIN,
+)
 
 import jaxflight as jf
 from jaxflight.core import aero, checkpointing, element_rule, element_sums, elements
@@ -23,9 +36,9 @@ from jaxflight.core import vecmath as m
 from jaxflight.core.dispersion import Dispersion
 
 #: float64 agreement of two derivatives computed by different arithmetic (rule against formula).
-RULE_TOL = dict(rtol=1e-9, atol=1e-8)
+RULE_TOL = dict(rtol=DERIVATIVE_PATHS_RTOL, atol=DERIVATIVE_PATHS_ATOL)
 #: central differences (step 1e-6 in float64) against an exact derivative.
-FD_TOL = dict(rtol=2e-6, atol=2e-5)
+FD_TOL = dict(rtol=CENTRAL_DIFFERENCE_RTOL, atol=CENTRAL_DIFFERENCE_ATOL)
 
 
 def _condition(v, w=(0.0, 0.0, 0.0), s=(0.1, -0.2, 0.15, 0.3), rho=1.1):
@@ -89,7 +102,7 @@ def test_element_rule_matches_formula_derivatives_and_central_differences(x64, k
     jvp = lambda f: jax.jit(jax.vmap(lambda c, tc: jax.jvp(f, c, tc)))
     value, d_rule = jvp(rule)(cond, t)
     _, d_vec = jvp(vectorised)(cond, t)
-    np.testing.assert_allclose(value, jax.vmap(unrolled)(*cond), rtol=1e-12, atol=1e-12)
+    np.testing.assert_allclose(value, jax.vmap(unrolled)(*cond), rtol=F64_IDENTITY, atol=F64_IDENTITY)
     np.testing.assert_allclose(d_rule, d_vec, **RULE_TOL)
     if kind == "default":  # the forward kernel's own code, differentiated (slow to compile: once)
         np.testing.assert_allclose(d_rule, jvp(unrolled)(cond, t)[1], **RULE_TOL)
@@ -102,7 +115,7 @@ def test_element_rule_matches_formula_derivatives_and_central_differences(x64, k
         np.testing.assert_allclose(a, b, **RULE_TOL)
     lhs = jnp.sum(ct * d_rule, axis=1)
     rhs = sum(x * y for x, y in zip(jax.tree_util.tree_leaves(back), jax.tree_util.tree_leaves(t)))
-    np.testing.assert_allclose(lhs, rhs, rtol=1e-10)
+    np.testing.assert_allclose(lhs, rhs, rtol=F64_JACOBIAN_MODES)
 
 
 def test_element_rule_at_singular_points_is_finite_and_the_formulas(x64):
@@ -123,7 +136,7 @@ def test_element_rule_at_singular_points_is_finite_and_the_formulas(x64):
     np.testing.assert_allclose(d_rule, jvp(vectorised)(cond, t), **RULE_TOL)
     grads = jax.jit(jax.vmap(jax.grad(lambda *c: jnp.sum(rule(*c)[:6] ** 2), argnums=(0, 1, 2, 3))))(*cond)
     assert all(np.all(np.isfinite(np.asarray(g))) for g in jax.tree_util.tree_leaves(grads))
-    np.testing.assert_allclose(d_rule[0, :6], 0.0, atol=1e-12)  # at rest: F ~ |v| v has zero derivative
+    np.testing.assert_allclose(d_rule[0, :6], 0.0, atol=F64_IDENTITY)  # at rest: F ~ |v| v has zero derivative
 
 
 def test_lookup_derivative_at_breakpoints_is_a_one_sided_slope(x64):
@@ -176,7 +189,7 @@ def test_element_rule_with_parameter_tangents_and_a_dispersion(x64):
         ac, v, w, u, rho, disp)[1]))(v)
     ref = jax.jacfwd(lambda v: jnp.stack(aero.body_loads(baked, v, w, u, rho)[0] + aero.body_loads(
         baked, v, w, u, rho)[1]))(v)
-    np.testing.assert_allclose(jnp.stack(lane), jnp.stack(ref), rtol=1e-9, atol=1e-7)
+    np.testing.assert_allclose(jnp.stack(lane), jnp.stack(ref), rtol=DERIVATIVE_PATHS_RTOL, atol=F64_MOMENT_ATOL)
 
 
 def _two_element_aircraft():
@@ -242,10 +255,10 @@ def test_linear_primitives_against_jnp(x64, batching):
             "nested": lambda f: jax.vmap(jax.vmap(f, in_axes=1))}[batching]
     if batching == "nested":
         x = jnp.stack([x, 2.0 * x])
-    np.testing.assert_allclose(wrap(ours)(x), wrap(reference)(x), rtol=1e-13)
+    np.testing.assert_allclose(wrap(ours)(x), wrap(reference)(x), rtol=F64_SHORT_CHAIN)
     check_grads(jax.jit(wrap(ours)), (x,), order=2, modes=("fwd", "rev"))
     np.testing.assert_allclose(jax.grad(lambda y: jnp.sum(wrap(ours)(y)))(x),
-                               jax.grad(lambda y: jnp.sum(wrap(reference)(y)))(x), rtol=1e-12)
+                               jax.grad(lambda y: jnp.sum(wrap(reference)(y)))(x), rtol=F64_IDENTITY)
 
 
 def test_max_min_clip_values_and_derivatives(x64):
@@ -296,10 +309,10 @@ def test_scan_policies_agree_with_lax_scan(x64):
     ref_value = loss(c0, xs, "none")
     ref_grad = jax.grad(loss, argnums=(0, 1))(c0, xs, "none")
     for policy in ("step", "sqrt", "recursive", checkpointing.Nested(3), checkpointing.Nested(2, segment=4), None):
-        assert float(loss(c0, xs, policy)) == pytest.approx(float(ref_value), rel=1e-14)
+        assert float(loss(c0, xs, policy)) == pytest.approx(float(ref_value), rel=F64_REORDERED)
         for a, b in zip(jax.tree_util.tree_leaves(jax.grad(loss, argnums=(0, 1))(c0, xs, policy)),
                         jax.tree_util.tree_leaves(ref_grad)):
-            np.testing.assert_allclose(a, b, rtol=1e-12)
+            np.testing.assert_allclose(a, b, rtol=F64_IDENTITY)
     with pytest.raises(ValueError, match="checkpoint="):
         checkpointing.scan(f, c0, xs, checkpoint="binomial")
 
@@ -318,12 +331,12 @@ def test_rollout_checkpoint_policies_same_values_and_gradients(x64):
     g = {p: jax.jit(jax.value_and_grad(lambda e, p=p: loss(e, p)))(0.05) for p in ("none", "step", "sqrt")}
     for p, (value, grad) in g.items():
         assert float(value) == float(g["none"][0]), p
-        assert float(grad) == pytest.approx(float(g["none"][1]), rel=1e-10), p
+        assert float(grad) == pytest.approx(float(g["none"][1]), rel=F64_LONG_CHAIN), p
     for integrator in ("euler", "rk4"):
         grad = jax.jit(jax.grad(lambda e: loss(e, "step", integrator)))(0.05)
         value = jax.jit(lambda e: loss(e, "none", integrator))
         central = (value(0.05 + 1e-4) - value(0.05 - 1e-4)) / 2e-4  # a larger step: the loss is ~1e3
-        assert float(grad) == pytest.approx(float(central), rel=1e-6)
+        assert float(grad) == pytest.approx(float(central), rel=CENTRAL_DIFFERENCE_SMOOTH_RTOL)
     with pytest.raises(ValueError, match="checkpoint="):
         jf.rollout(ac, state, jf.Controls(), 0.01, 4, checkpoint="all")
 
@@ -343,7 +356,7 @@ def test_loads_kernels_agree_in_values_and_gradients(x64):
         return jnp.concatenate([s.position, s.velocity, s.quaternion, s.angular_velocity])
 
     a, b = (final(-0.05, k) for k in ("unrolled", "vectorised"))
-    np.testing.assert_allclose(a, b, rtol=1e-12, atol=1e-10)
+    np.testing.assert_allclose(a, b, rtol=F64_IDENTITY, atol=F64_LONG_CHAIN)
     ja, jb = (jax.jacfwd(lambda e, k=k: final(e, k))(-0.05) for k in ("unrolled", "vectorised"))
     np.testing.assert_allclose(ja, jb, **RULE_TOL)
     with pytest.raises(ValueError, match="kernel="):

@@ -6,6 +6,7 @@ from pathlib import Path
 import jax
 import numpy as np
 import pytest
+from tolerances import F32_IDENTITY
 
 import jaxflight as jf
 
@@ -28,7 +29,7 @@ def test_bourg_loads_in_si_and_matches_file_numbers():
     assert float(a.max_thrust) == 0.0
     assert float(a.power) == pytest.approx(180 * 745.69987158227022)
     assert float(a.static_thrust) == pytest.approx(520 * 4.4482216152605)
-    np.testing.assert_allclose(np.asarray(a.tables.aspect_ratio), [5.77] * 4 + [4.63] * 2 + [2.0, 0.0], rtol=1e-6)
+    np.testing.assert_allclose(np.asarray(a.tables.aspect_ratio), [5.77] * 4 + [4.63] * 2 + [2.0, 0.0], rtol=F32_IDENTITY)
     assert float(jf.bourg("seed").max_thrust) == pytest.approx(3000 * 4.4482216152605)
 
 

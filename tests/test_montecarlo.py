@@ -14,8 +14,9 @@ from pathlib import Path
 import jax
 import numpy as np
 import pytest
-
 from conftest import CLASSIC_EMITTERS
+from tolerances import F32_IDENTITY, F32_SHORT_CHAIN, F32_STD_REORDERED_RTOL, F64_IDENTITY, FOUR_DECIMALS_ATOL
+
 import jaxflight as jf
 from jaxflight import montecarlo as mc
 from jaxflight.analysis.trim_cache import level_trim
@@ -149,8 +150,8 @@ def test_dataclass_scenarios_are_validated_too():
 def test_wilson_interval_known_values():
     lo, hi = wilson_interval(np.array([0, 5, 10]), 10)
     # 95 %: 0/10 -> [0, z^2/(n + z^2)]; 5/10 -> 0.5 -+ 0.2634 (Newcombe 1998, table I)
-    np.testing.assert_allclose(lo, [0.0, 0.2366, 0.7225], atol=1e-4)
-    np.testing.assert_allclose(hi, [0.2775, 0.7634, 1.0], atol=1e-4)
+    np.testing.assert_allclose(lo, [0.0, 0.2366, 0.7225], atol=FOUR_DECIMALS_ATOL)
+    np.testing.assert_allclose(hi, [0.2775, 0.7634, 1.0], atol=FOUR_DECIMALS_ATOL)
 
 
 def test_moments_merged_over_chunks_match_numpy():
@@ -163,8 +164,8 @@ def test_moments_merged_over_chunks_match_numpy():
         hist = np.stack([np.bincount(idx[:, j], minlength=bins + 2) for j in range(2)])
         mom.add(len(part), [len(part)] * 2, part.mean(0), ((part - part.mean(0)) ** 2).sum(0), part.min(0),
                 part.max(0), hist)
-    np.testing.assert_allclose(mom.average, x.astype(np.float64).mean(0), rtol=1e-6)
-    np.testing.assert_allclose(mom.std, x.astype(np.float64).std(0, ddof=1), rtol=1e-5)
+    np.testing.assert_allclose(mom.average, x.astype(np.float64).mean(0), rtol=F32_IDENTITY)
+    np.testing.assert_allclose(mom.std, x.astype(np.float64).std(0, ddof=1), rtol=F32_SHORT_CHAIN)
     q = mom.quantiles([0.05, 0.5, 0.95])
     width = (hi - lo) / bins
     np.testing.assert_allclose(q, np.quantile(x, [0.05, 0.5, 0.95], axis=0).T, atol=width[0])
@@ -175,7 +176,7 @@ def test_histogram_quantiles_uniform_exact():
     hist = np.zeros(12)
     hist[1:11] = 100
     q = histogram_quantiles(hist, 0.0, 10.0, 0.0, 10.0, [0.1, 0.25, 0.5, 1.0])
-    np.testing.assert_allclose(q, [1.0, 2.5, 5.0, 10.0], atol=1e-9)
+    np.testing.assert_allclose(q, [1.0, 2.5, 5.0, 10.0], atol=F64_IDENTITY)
 
 
 # ---------------------------------------------------------------------------------------------- runs
@@ -187,7 +188,7 @@ LANE_INTEGERS = ("lane", "events", "first_event_time", "status")
 #: Monte Carlo step differently for different batch sizes, and a few float32 lane values differ
 #: by a few ulp (seen: 15 of 1500 values, at most 3.8e-6 absolute). XLA's default codegen, what
 #: users run, gives bitwise-identical lanes: ``test_bitwise_across_layouts_with_default_codegen``.
-CLASSIC_FLOAT_TOL = dict(rtol=1e-5, atol=1e-5)
+CLASSIC_FLOAT_TOL = dict(rtol=F32_SHORT_CHAIN, atol=F32_SHORT_CHAIN)
 
 
 def test_identical_across_chunk_sizes(run_a, run_b):
@@ -208,16 +209,16 @@ def test_identical_across_chunk_sizes(run_a, run_b):
     np.testing.assert_array_equal(run_a.event_counts_time, run_b.event_counts_time)
     np.testing.assert_array_equal(run_a.record["count"], run_b.record["count"])
     # moments: same lanes, another summation order
-    np.testing.assert_allclose(run_a.record["mean"], run_b.record["mean"], rtol=1e-6 if not CLASSIC_EMITTERS else 1e-5)
-    np.testing.assert_allclose(run_a.record["std"], run_b.record["std"], rtol=1e-4, atol=1e-5)
+    np.testing.assert_allclose(run_a.record["mean"], run_b.record["mean"], rtol=F32_IDENTITY if not CLASSIC_EMITTERS else F32_SHORT_CHAIN)
+    np.testing.assert_allclose(run_a.record["std"], run_b.record["std"], rtol=F32_STD_REORDERED_RTOL, atol=F32_SHORT_CHAIN)
 
 
 def test_statistics_agree_with_lane_values(run_a, small):
     f = run_a.finals
     assert len(f["lane"]) == N and np.array_equal(f["lane"], np.arange(N))
     obs = f["obs"].astype(np.float64)
-    np.testing.assert_allclose(run_a.final["mean"], obs.mean(0), rtol=1e-5, atol=1e-5)
-    np.testing.assert_allclose(run_a.final["std"], obs.std(0, ddof=1), rtol=1e-4, atol=1e-5)
+    np.testing.assert_allclose(run_a.final["mean"], obs.mean(0), rtol=F32_SHORT_CHAIN, atol=F32_SHORT_CHAIN)
+    np.testing.assert_allclose(run_a.final["std"], obs.std(0, ddof=1), rtol=F32_STD_REORDERED_RTOL, atol=F32_SHORT_CHAIN)
     np.testing.assert_array_equal(run_a.final["min"], obs.min(0))
     width = np.diff(run_a.ranges, axis=1)[:, 0] / run_a.bins
     inside = (obs >= run_a.ranges[:, 0]) & (obs < run_a.ranges[:, 1])

@@ -15,6 +15,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from tolerances import F32_ANGLE, F32_IDENTITY, F64_IDENTITY, F64_REORDERED
 
 import jaxflight as jf
 
@@ -96,7 +97,7 @@ def test_loads_match_reference(variant):
     force_w = np.einsum("ijn,jn->in", rot, force_b)
     force_w[2] -= model.mass * ref.STANDARD_GRAVITY
 
-    np.testing.assert_allclose(out.density, density, rtol=1e-12)
+    np.testing.assert_allclose(out.density, density, rtol=F64_IDENTITY)
     assert _lane_rel_err(out.force_body, force_b.T) < LOADS_RTOL
     assert _lane_rel_err(out.force, force_w.T) < LOADS_RTOL
     assert _lane_rel_err(out.moment, moment_b.T) < LOADS_RTOL
@@ -201,7 +202,7 @@ def test_unit_angle_derivative_is_atan2s():
     from jaxflight.core import vecmath as m
 
     t = np.concatenate([np.linspace(-np.pi, np.pi, 1001), [0.0, np.pi / 8, np.pi / 4, np.pi / 2]])
-    for dtype, tol in (("float32", 2e-6), ("float64", 1e-14)):
+    for dtype, tol in (("float32", F32_ANGLE), ("float64", F64_REORDERED)):
         with jax.enable_x64(dtype == "float64"):
             s, c = np.sin(t).astype(dtype), np.cos(t).astype(dtype)
             ds, dc = jax.vmap(jax.grad(m.unit_angle, argnums=(0, 1)))(s, c)
@@ -225,6 +226,6 @@ def test_materialize_is_the_identity_with_gradients():
         assert np.array_equal(np.signbit(np.asarray(got)), np.signbit(want))
     f = lambda a: jnp.sum(jnp.stack(m.materialize(a * a, jnp.sin(a))))  # noqa: E731
     a = jnp.linspace(-1.0, 1.0, 5)
-    np.testing.assert_allclose(jax.grad(f)(a), 2 * a + jnp.cos(a), rtol=1e-6)
-    np.testing.assert_allclose(jax.jvp(f, (a,), (jnp.ones(5),))[1], jnp.sum(2 * a + jnp.cos(a)), rtol=1e-6)
+    np.testing.assert_allclose(jax.grad(f)(a), 2 * a + jnp.cos(a), rtol=F32_IDENTITY)
+    np.testing.assert_allclose(jax.jvp(f, (a,), (jnp.ones(5),))[1], jnp.sum(2 * a + jnp.cos(a)), rtol=F32_IDENTITY)
     np.testing.assert_allclose(jax.vmap(lambda b: m.materialize(b, b + 1.0)[1])(a), a + 1.0)

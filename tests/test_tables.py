@@ -6,6 +6,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from tolerances import CENTRAL_DIFFERENCE_SMOOTH_ATOL, CENTRAL_DIFFERENCE_SMOOTH_RTOL, F64_IDENTITY
 
 import jaxflight as jf
 from jaxflight.core.tables import element_coefficients
@@ -40,20 +41,20 @@ def test_wing_table_reproduces_seed_at_every_breakpoint(x64, state):
     seed = jf.bourg("seed")
     for e in (0, 4):  # a wing panel and an elevator
         cl, cd = jax.vmap(lambda a, e=e: coeffs(seed, e, a, DEFLECTION[state]))(jnp.array(ALPHA, float))
-        np.testing.assert_allclose(np.asarray(cl), CL[state], atol=1e-12)
-        np.testing.assert_allclose(np.asarray(cd), CD[state], atol=1e-12)
+        np.testing.assert_allclose(np.asarray(cl), CL[state], atol=F64_IDENTITY)
+        np.testing.assert_allclose(np.asarray(cd), CD[state], atol=F64_IDENTITY)
 
 
 def test_fin_table_seed_and_default(x64):
     seed, default = jf.bourg("seed"), sections(jf.bourg())
     for sign in (1.0, -1.0):
         cl, cd = jax.vmap(lambda a: coeffs(seed, 6, a))(sign * jnp.array(FIN_ALPHA[1:], float))
-        np.testing.assert_allclose(np.asarray(cl), sign * np.array(FIN_CL[1:]), atol=1e-12)
-        np.testing.assert_allclose(np.asarray(cd), FIN_CD[1:], atol=1e-12)
+        np.testing.assert_allclose(np.asarray(cl), sign * np.array(FIN_CL[1:]), atol=F64_IDENTITY)
+        np.testing.assert_allclose(np.asarray(cd), FIN_CD[1:], atol=F64_IDENTITY)
     assert float(coeffs(seed, 6, 0.0)[0]) == pytest.approx(0.16)  # the seed's value at zero
     # The default is continuous and odd through zero.
     for a in (1e-6, 0.5, 2.0):
-        assert float(coeffs(default, 6, a)[0]) == pytest.approx(-float(coeffs(default, 6, -a)[0]), abs=1e-12)
+        assert float(coeffs(default, 6, a)[0]) == pytest.approx(-float(coeffs(default, 6, -a)[0]), abs=F64_IDENTITY)
     assert abs(float(coeffs(default, 6, 1e-6)[0])) < 1e-6
     assert float(coeffs(default, 6, 4.0)[0]) == pytest.approx(0.456)
 
@@ -63,8 +64,8 @@ def test_linear_interpolation_between_breakpoints(x64):
     for lo, hi in zip(range(8), range(1, 9)):
         mid = 0.5 * (ALPHA[lo] + ALPHA[hi])
         cl, cd = coeffs(a, 0, mid)
-        assert float(cl) == pytest.approx(0.5 * (CL["neutral"][lo] + CL["neutral"][hi]), abs=1e-12)
-        assert float(cd) == pytest.approx(0.5 * (CD["neutral"][lo] + CD["neutral"][hi]), abs=1e-12)
+        assert float(cl) == pytest.approx(0.5 * (CL["neutral"][lo] + CL["neutral"][hi]), abs=F64_IDENTITY)
+        assert float(cd) == pytest.approx(0.5 * (CD["neutral"][lo] + CD["neutral"][hi]), abs=F64_IDENTITY)
 
 
 def test_deflection_is_a_linear_blend(x64):
@@ -73,8 +74,8 @@ def test_deflection_is_a_linear_blend(x64):
         target = "down" if d > 0 else "up"
         i = ALPHA.index(8)
         cl, cd = coeffs(a, 0, 8.0, d)
-        assert float(cl) == pytest.approx(CL["neutral"][i] + abs(d) * (CL[target][i] - CL["neutral"][i]), abs=1e-12)
-        assert float(cd) == pytest.approx(CD["neutral"][i] + abs(d) * (CD[target][i] - CD["neutral"][i]), abs=1e-12)
+        assert float(cl) == pytest.approx(CL["neutral"][i] + abs(d) * (CL[target][i] - CL["neutral"][i]), abs=F64_IDENTITY)
+        assert float(cd) == pytest.approx(CD["neutral"][i] + abs(d) * (CD[target][i] - CD["neutral"][i]), abs=F64_IDENTITY)
     # Deflections beyond the range are clipped.
     assert float(coeffs(a, 0, 8.0, 3.0)[0]) == pytest.approx(CL["down"][ALPHA.index(8)])
 
@@ -94,8 +95,8 @@ def test_post_stall_is_continuous_to_180_and_flat_plate_there(x64):
     for alpha in (60.0, 90.0, 135.0, -120.0, 179.0):
         cl, cd = coeffs(a, 0, alpha)
         r = math.radians(alpha)
-        assert float(cl) == pytest.approx(1.2 * math.sin(r) * math.cos(r), abs=1e-12)
-        assert float(cd) == pytest.approx(0.02 + 1.2 * math.sin(r) ** 2, abs=1e-12)
+        assert float(cl) == pytest.approx(1.2 * math.sin(r) * math.cos(r), abs=F64_IDENTITY)
+        assert float(cd) == pytest.approx(0.02 + 1.2 * math.sin(r) ** 2, abs=F64_IDENTITY)
 
 
 def test_seed_variant_keeps_the_cliff(x64):
@@ -109,7 +110,7 @@ def test_piecewise_linear_against_numpy_interp(x64):
     values = np.array([1.0, -2.0, 0.3, 4.0, 4.5])
     x = np.linspace(-5, 9, 1001)
     np.testing.assert_allclose(np.asarray(jf.piecewise_linear(jnp.asarray(x), knots, values)),
-                               np.interp(x, knots, values), atol=1e-12)
+                               np.interp(x, knots, values), atol=F64_IDENTITY)
 
 
 def test_lookup_custom_jvp_matches_finite_differences_and_autodiff(x64):
@@ -134,16 +135,16 @@ def test_lookup_custom_jvp_matches_finite_differences_and_autodiff(x64):
             plus = _blended_lookup(*(p + h * t for p, t in zip(primals, tangents)))
             minus = _blended_lookup(*(p - h * t for p, t in zip(primals, tangents)))
             central = (plus - minus) / (2 * h)
-            np.testing.assert_allclose(float(custom), float(formula), rtol=1e-12, atol=1e-12)
+            np.testing.assert_allclose(float(custom), float(formula), rtol=F64_IDENTITY, atol=F64_IDENTITY)
             if min(abs(xc - k) for k in np.asarray(knots)) > 1e-3:  # central differences straddle no kink
-                np.testing.assert_allclose(float(custom), float(central), rtol=1e-6, atol=1e-8)
+                np.testing.assert_allclose(float(custom), float(central), rtol=CENTRAL_DIFFERENCE_SMOOTH_RTOL, atol=CENTRAL_DIFFERENCE_SMOOTH_ATOL)
             # breakpoint tangents take the fallback (the formula's derivative)
             with_knots = tangents[:3] + (jnp.asarray(rng.standard_normal(knots.shape)),) + tangents[4:]
             _, custom_k = jax.jvp(_blended_lookup, primals, with_knots)
             _, formula_k = jax.jvp(_blended_lookup.fun, primals, with_knots)
-            np.testing.assert_allclose(float(custom_k), float(formula_k), rtol=1e-12, atol=1e-12)
+            np.testing.assert_allclose(float(custom_k), float(formula_k), rtol=F64_IDENTITY, atol=F64_IDENTITY)
     # reverse mode with only the angle and the flap differentiated (the rollout-gradient case)
     knots, rows = tab.knots[0], tab.cl[0]
     g = jax.grad(lambda x, dn: _blended_lookup(x, dn, 0.0, knots, rows), argnums=(0, 1))(5.3, 0.2)
     g_ref = jax.grad(lambda x, dn: _blended_lookup.fun(x, dn, 0.0, knots, rows), argnums=(0, 1))(5.3, 0.2)
-    np.testing.assert_allclose(np.asarray(g), np.asarray(g_ref), rtol=1e-12)
+    np.testing.assert_allclose(np.asarray(g), np.asarray(g_ref), rtol=F64_IDENTITY)

@@ -17,14 +17,27 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 import scipy.optimize
-from tolerances import F64_IDENTITY, F64_JACOBIAN_MODES, FINITE_DIFFERENCE_ATOL, FINITE_DIFFERENCE_RTOL
+from tolerances import (
+    DERIVATIVE_PATHS_ATOL,
+    F64_IDENTITY,
+    F64_JACOBIAN_MODES,
+    F64_LOADS_ATOL,
+    F64_MOMENT_ATOL,
+    FINITE_DIFFERENCE_ATOL,
+    FINITE_DIFFERENCE_RTOL,
+    PHYSICS_TURN_LOAD_FACTOR_RTOL,
+    SCIPY_ROOT_ATOL,
+    TRIM_SOLVER_TOL,
+    TURN_RATE_FLOWN_ATOL,
+    TURN_RATE_FLOWN_RTOL,
+)
 
 import jaxflight as jf
-from jaxflight.core.compilation import compiler_options
 
 # the modules (the package attributes jaxflight.trim / jaxflight.linearize are the functions)
 from jaxflight.analysis import linearization as lin
 from jaxflight.analysis import trimming as T
+from jaxflight.core.compilation import compiler_options
 
 G = 9.80665
 
@@ -93,7 +106,7 @@ def test_trimmed_states_hold_for_60_s_with_rk4(aircraft):
     vel = np.asarray(traj.velocity[3:6])
     track = np.unwrap(np.arctan2(-vel[..., 1], vel[..., 0]), axis=1)
     rate = (track[:, -1] - track[:, 0]) / (t[-1] - t[0])
-    np.testing.assert_allclose(rate, np.asarray(turns.turn_rate), rtol=1e-8, atol=1e-10)
+    np.testing.assert_allclose(rate, np.asarray(turns.turn_rate), rtol=TURN_RATE_FLOWN_RTOL, atol=TURN_RATE_FLOWN_ATOL)
 
 
 # --- 2. the residual is the physics of the core loads ------------------------------------------
@@ -113,8 +126,8 @@ def test_trim_points_are_steady_under_core_loads(aircraft):
         rot = _rotation(q)
         omega_w = rot @ omega_b
         # world: m dv/dt = F with dv/dt = omega_w x v (a steady turn), body: M = omega x (I omega)
-        np.testing.assert_allclose(np.asarray(ld.force) / float(aircraft.mass), np.cross(omega_w, v), atol=1e-9)
-        np.testing.assert_allclose(np.asarray(ld.moment), np.cross(omega_b, inertia @ omega_b), atol=1e-7)
+        np.testing.assert_allclose(np.asarray(ld.force) / float(aircraft.mass), np.cross(omega_w, v), atol=F64_LOADS_ATOL)
+        np.testing.assert_allclose(np.asarray(ld.moment), np.cross(omega_b, inertia @ omega_b), atol=F64_MOMENT_ATOL)
         # climb angle and turn rate of the state are the requested ones
         np.testing.assert_allclose(math.asin(v[2] / np.linalg.norm(v)), float(p.flight_path_angle), atol=F64_IDENTITY)
         np.testing.assert_allclose(-omega_w[2], float(p.turn_rate), atol=F64_IDENTITY)
@@ -178,7 +191,7 @@ def test_agrees_with_scipy_root(aircraft):
         sol = scipy.optimize.root(fun, [0.03, 0.0, 0.3, 0.0, 0.0, 0.0, guess], method="hybr",
                                   options={"xtol": 1e-14, "maxfev": 4000})
         assert np.max(np.abs(sol.fun)) < 1e-9, (sol.message, sol.fun)
-        np.testing.assert_allclose(x_ours, sol.x, rtol=0, atol=1e-6)
+        np.testing.assert_allclose(x_ours, sol.x, rtol=0, atol=SCIPY_ROOT_ATOL)
         # and our answer zeroes the residual too
         assert np.max(np.abs(fun(x_ours))) < 1e-11
 
@@ -226,7 +239,7 @@ def test_stall_limit_agrees_with_the_lift_equation(aircraft):
     assert int(res.status[1]) == T.TRIM_CONVERGED
     # n = 1 / cos(bank) = 2, to 0.5 %: exact for the bank of the lift vector, which differs from the
     # body's Euler bank by the small pitch and sideslip of the trimmed turn
-    np.testing.assert_allclose(float(res.load_factor[1]), 2.0, rtol=5e-3)
+    np.testing.assert_allclose(float(res.load_factor[1]), 2.0, rtol=PHYSICS_TURN_LOAD_FACTOR_RTOL)
 
 
 def test_bad_inputs_are_rejected(aircraft):
@@ -251,7 +264,7 @@ def test_batched_api_broadcasts(aircraft):
     np.testing.assert_allclose(np.asarray(res.state.position[..., 2]), [[0.0, 2000.0]] * 3)
     # the same points one by one
     one = jf.trim(aircraft, 50.0, 2000.0)
-    np.testing.assert_allclose(float(one.controls.elevator), float(res.controls.elevator[1, 1]), atol=1e-9)
+    np.testing.assert_allclose(float(one.controls.elevator), float(res.controls.elevator[1, 1]), atol=TRIM_SOLVER_TOL)
 
 
 # --- 5. implicit-function gradients against central differences -------------------------------
@@ -311,7 +324,7 @@ def test_linearization_matches_finite_differences_of_core_model(aircraft):
     res = T.trim(aircraft, jnp.array([60.0]), 1000.0, bank_angle=math.radians(20.0))
     model = lin.linearize(aircraft, res).point(0)
     x0, u0 = np.asarray(model.x0), np.asarray(model.u0)
-    np.testing.assert_allclose(_f12_core(aircraft, x0, u0), np.asarray(model.x_dot0), atol=1e-8)
+    np.testing.assert_allclose(_f12_core(aircraft, x0, u0), np.asarray(model.x_dot0), atol=DERIVATIVE_PATHS_ATOL)
     steps = np.array([1e-4] * 3 + [1e-6] * 3 + [1e-6] * 3 + [1e-2] * 3)
     for j in range(12):
         e = np.zeros(12)

@@ -23,6 +23,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from tolerances import HUD_ALTITUDE_ATOL, HUD_LOAD_FACTOR_ATOL
 from viewer_fixtures import make_montecarlo_folder
 
 aiohttp = pytest.importorskip("aiohttp", reason="the viewer needs aiohttp (pip install -e '.[viewer]')")
@@ -339,10 +340,10 @@ def test_replay_page_shows_the_lanes_and_steps_the_slider(browser, mc_replay):
             page.keyboard.press("ArrowRight")  # step the slider ten records
         k = 10
         assert wait_for(lambda: hud(page, "time") == pytest.approx(arrays["sample_time"][k]), timeout=5)
-        assert hud(page, "altitude") == pytest.approx(state[k, 0, 2], abs=0.06)
+        assert hud(page, "altitude") == pytest.approx(state[k, 0, 2], abs=HUD_ALTITUDE_ATOL)
         page.locator("#lane-3").click()  # the hard pull: its HUD now
-        assert wait_for(lambda: abs(hud(page, "altitude") - state[k, 3, 2]) < 0.06, timeout=5)
-        assert hud(page, "load_factor") == pytest.approx(arrays["sample"][3, k - 1, 2], abs=2e-3)  # recorded
+        assert wait_for(lambda: abs(hud(page, "altitude") - state[k, 3, 2]) < HUD_ALTITUDE_ATOL, timeout=5)
+        assert hud(page, "load_factor") == pytest.approx(arrays["sample"][3, k - 1, 2], abs=HUD_LOAD_FACTOR_ATOL)  # recorded
         page.locator("#btn-play").click()  # play from there: time moves on
         assert wait_for(lambda: hud(page, "time") > arrays["sample_time"][k] + 0.3, timeout=8)
         page.locator("#btn-play").click()

@@ -16,6 +16,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 from scipy import signal, stats
+from tolerances import F32_IDENTITY, F32_SHORT_CHAIN, SAMPLE_VARIANCE_ATOL, SAMPLE_VARIANCE_RTOL, SAMPLED_FUNCTION_RTOL
 
 from jaxflight.environment import wind as w
 
@@ -44,7 +45,7 @@ def test_dryden_variance(series):
     var = series.var(axis=(0, 1))
     # 32 lanes x 1640 s, correlation times L/V <= 2 s: > 25000 independent samples per
     # component, so the variance estimate has ~1 % standard error; 5 % is 5 sigma.
-    np.testing.assert_allclose(var, np.square(SIGMA), rtol=0.05)
+    np.testing.assert_allclose(var, np.square(SIGMA), rtol=SAMPLE_VARIANCE_RTOL)
     assert np.all(np.abs(series.mean(axis=(0, 1))) < 0.05 * np.asarray(SIGMA))
 
 
@@ -82,7 +83,7 @@ def test_dryden_exact_at_coarse_steps():
     # h = dt V / L = 2: the exact discretisation keeps the variance (an Euler step would not)
     params = w.DrydenParameters(*(jnp.float32(x) for x in (1.0, 1.0, 1.0, 10.0, 10.0, 10.0)))
     x = _sample(params, 50.0, 0.4, 4096, 64, seed=3)
-    np.testing.assert_allclose(x.var(axis=(0, 1)), 1.0, rtol=0.05)
+    np.testing.assert_allclose(x.var(axis=(0, 1)), 1.0, rtol=SAMPLE_VARIANCE_RTOL)
 
 
 def test_dryden_step_noise_reproducible_per_lane():
@@ -92,7 +93,7 @@ def test_dryden_step_noise_reproducible_per_lane():
     np.testing.assert_array_equal(a, b)
     assert not np.array_equal(np.asarray(w.step_noise(k, 18)), a)
     big = np.asarray(jax.vmap(lambda i: w.step_noise(k, i))(jnp.arange(100000)))
-    np.testing.assert_allclose(big.var(axis=0), 1.0, atol=0.02)
+    np.testing.assert_allclose(big.var(axis=0), 1.0, atol=SAMPLE_VARIANCE_ATOL)
     assert np.max(np.abs(big)) <= math.sqrt(3.0)
     # white and independent: no correlation between steps, components or lanes (|r| < 4.5 sigma of 1e5 draws)
     limit = 4.5 / math.sqrt(big.shape[0])
@@ -108,27 +109,27 @@ def test_dryden_parameters_mil_f_8785c():
     h = 500.0
     p = w.dryden_parameters(h * FT, "moderate")
     base = 0.177 + 0.000823 * h
-    np.testing.assert_allclose(float(p.length_w), h * FT, rtol=1e-5)
-    np.testing.assert_allclose(float(p.length_u), h / base**1.2 * FT, rtol=1e-5)
-    np.testing.assert_allclose(float(p.sigma_w), 0.1 * 30 * KT, rtol=1e-5)
-    np.testing.assert_allclose(float(p.sigma_u), 0.1 * 30 * KT / base**0.4, rtol=1e-5)
+    np.testing.assert_allclose(float(p.length_w), h * FT, rtol=F32_SHORT_CHAIN)
+    np.testing.assert_allclose(float(p.length_u), h / base**1.2 * FT, rtol=F32_SHORT_CHAIN)
+    np.testing.assert_allclose(float(p.sigma_w), 0.1 * 30 * KT, rtol=F32_SHORT_CHAIN)
+    np.testing.assert_allclose(float(p.sigma_u), 0.1 * 30 * KT / base**0.4, rtol=F32_SHORT_CHAIN)
     # at 1000 ft the low-altitude model is isotropic with L = 1000 ft
     p = w.dryden_parameters(1000.0 * FT, "light")
     for s in (p.sigma_u, p.sigma_v, p.sigma_w):
-        np.testing.assert_allclose(float(s), 0.1 * 15 * KT, rtol=1e-5)
+        np.testing.assert_allclose(float(s), 0.1 * 15 * KT, rtol=F32_SHORT_CHAIN)
     for length in (p.length_u, p.length_v, p.length_w):
-        np.testing.assert_allclose(float(length), 1000.0 * FT, rtol=1e-5)
+        np.testing.assert_allclose(float(length), 1000.0 * FT, rtol=F32_SHORT_CHAIN)
     # high altitude, 5000 ft moderate: L = 1750 ft; sigma from the exceedance chart,
     # 10.6 ft/s at 3750 ft and 10.1 ft/s at 7500 ft, linear in between
     p = w.dryden_parameters(5000.0 * FT, "moderate")
-    np.testing.assert_allclose(float(p.length_u), 1750.0 * FT, rtol=1e-5)
+    np.testing.assert_allclose(float(p.length_u), 1750.0 * FT, rtol=F32_SHORT_CHAIN)
     expect = (10.6 + (5000 - 3750) / (7500 - 3750) * (10.1 - 10.6)) * FT
-    np.testing.assert_allclose([float(p.sigma_u), float(p.sigma_w)], expect, rtol=1e-5)
+    np.testing.assert_allclose([float(p.sigma_u), float(p.sigma_w)], expect, rtol=F32_SHORT_CHAIN)
     # 1500 ft: halfway between the 1000 ft and 2000 ft values
     p15 = w.dryden_parameters(1500.0 * FT, "severe")
     s2000 = np.interp(2000.0, w.POE_ALTITUDE_FT, w.POE_SIGMA_FT_S["severe"]) * FT
-    np.testing.assert_allclose(float(p15.sigma_w), 0.5 * (0.1 * 45 * KT + s2000), rtol=1e-5)
-    np.testing.assert_allclose(float(p15.length_w), 0.5 * (1000.0 + 1750.0) * FT, rtol=1e-5)
+    np.testing.assert_allclose(float(p15.sigma_w), 0.5 * (0.1 * 45 * KT + s2000), rtol=F32_SHORT_CHAIN)
+    np.testing.assert_allclose(float(p15.length_w), 0.5 * (1000.0 + 1750.0) * FT, rtol=F32_SHORT_CHAIN)
     with pytest.raises(ValueError, match="severity"):
         w.dryden_parameters(100.0, "extreme")
 
@@ -137,13 +138,13 @@ def test_one_minus_cosine_gust():
     t = np.linspace(-1.0, 6.0, 701)
     g = np.asarray(w.one_minus_cosine(t, 1.0, 4.0, 6.0))
     assert np.all(g[t < 1.0] == 0.0) and np.all(g[t > 5.0] == 0.0)
-    np.testing.assert_allclose(g.max(), 6.0, rtol=1e-6)
-    np.testing.assert_allclose(t[np.argmax(g)], 3.0, atol=0.01)
+    np.testing.assert_allclose(g.max(), 6.0, rtol=F32_IDENTITY)
+    np.testing.assert_allclose(t[np.argmax(g)], 3.0, atol=t[1] - t[0])
     # integral of V_m/2 (1 - cos) over its length is V_m/2 * duration
-    np.testing.assert_allclose(np.trapezoid(g, t), 0.5 * 6.0 * 4.0, rtol=1e-3)
+    np.testing.assert_allclose(np.trapezoid(g, t), 0.5 * 6.0 * 4.0, rtol=SAMPLED_FUNCTION_RTOL)
 
 
 def test_steady_wind_direction():
     # a wind from heading 0 (world +x) blows towards -x; from heading 90 deg (world -y) towards +y
-    np.testing.assert_allclose(np.asarray(w.steady_wind(10.0, 0.0)), [-10.0, 0.0, 0.0], atol=1e-5)
-    np.testing.assert_allclose(np.asarray(w.steady_wind(10.0, math.pi / 2, 1.0)), [0.0, 10.0, 1.0], atol=1e-5)
+    np.testing.assert_allclose(np.asarray(w.steady_wind(10.0, 0.0)), [-10.0, 0.0, 0.0], atol=F32_SHORT_CHAIN)
+    np.testing.assert_allclose(np.asarray(w.steady_wind(10.0, math.pi / 2, 1.0)), [0.0, 10.0, 1.0], atol=F32_SHORT_CHAIN)

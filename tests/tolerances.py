@@ -26,12 +26,21 @@ ROUNDOFF = {
         "identity": 1e-12,
         # Jacobians of one function by forward and reverse mode
         "jacobian_modes": 1e-10,
+        # the same operations, at most the last bits apart (a value written and read back)
+        "last_bits": 1e-15,
+        # a long chain two ways (loads summed over the elements by two code paths, a gradient
+        # through two checkpointing policies)
+        "long_chain": 1e-10,
+        # rollouts of hundreds of steps computed two ways (rounding grows with the steps)
+        "rollout": 1e-9,
     },
     "float32": {
         # one conversion of a few operations, stored as float32 (export formats, NumPy against JAX)
         "identity": 1e-6,
         # a chain of float32 operations (a rollout of a dispersed fleet against the baked aircraft)
         "short_chain": 1e-5,
+        # Euler angles [rad] from a float32 quaternion (atan2 / asin of entries rounded to 6e-8)
+        "angle": 2e-6,
     },
 }
 
@@ -52,13 +61,89 @@ F64_REORDERED = ROUNDOFF["float64"]["reordered"]
 F64_SHORT_CHAIN = ROUNDOFF["float64"]["short_chain"]
 F64_IDENTITY = ROUNDOFF["float64"]["identity"]
 F64_JACOBIAN_MODES = ROUNDOFF["float64"]["jacobian_modes"]
+F64_LAST_BITS = ROUNDOFF["float64"]["last_bits"]
+F64_LONG_CHAIN = ROUNDOFF["float64"]["long_chain"]
+F64_ROLLOUT = ROUNDOFF["float64"]["rollout"]
 F32_IDENTITY = ROUNDOFF["float32"]["identity"]
 F32_SHORT_CHAIN = ROUNDOFF["float32"]["short_chain"]
+F32_ANGLE = ROUNDOFF["float32"]["angle"]
+
+#: Absolute floors of float64 comparisons of values about 1e3 in size, in their own units: forces
+#: [N], accelerations [m/s^2], inertias [kg m^2] and arms [m] converted from imperial units.
+F64_LOADS_ATOL = 1e-9
+#: ... of moments [N m] computed two ways with cancellations (a trimmed turn's omega x I omega),
+#: and of loads Jacobians [N s/m].
+F64_MOMENT_ATOL = 1e-7
+#: ... of positions [m] after hundreds of float64 steps computed two ways.
+F64_ROLLOUT_POSITION_ATOL = 1e-7
+#: The model in float64 against a closed-form expression of the same physics: its polynomial
+#: atan2 and bit-trick rsqrt are accurate to about 1e-10 (tests/test_numpy_reference.py).
+F64_CLOSED_FORM = 1e-9
 
 # --- model and data tolerances -----------------------------------------------------------------
 
 #: Central-difference Jacobians (step ~1e-6 relative) against exact ones.
 FINITE_DIFFERENCE_RTOL, FINITE_DIFFERENCE_ATOL = 1e-5, 1e-6
+#: Central differences of a rollout or a kernel in float64 (step 1e-6 to 1e-3: truncation h^2,
+#: rounding eps / h) against an exact derivative.
+CENTRAL_DIFFERENCE_RTOL, CENTRAL_DIFFERENCE_ATOL = 2e-6, 2e-5
+#: ... of a smooth function away from any kink (a blended table lookup, a loss of ~1e3).
+CENTRAL_DIFFERENCE_SMOOTH_RTOL, CENTRAL_DIFFERENCE_SMOOTH_ATOL = 1e-6, 1e-8
+#: ... of a closed-form formula (step 1e-5 relative to the argument).
+CENTRAL_DIFFERENCE_FORMULA_RTOL = 1e-7
+#: Two derivatives of the same function by different arithmetic (the element rule against the
+#: formula; a state rate by the linearisation and by the model's own function).
+DERIVATIVE_PATHS_RTOL, DERIVATIVE_PATHS_ATOL = 1e-9, 1e-8
+#: Two solves of the same trim point (one by one against batched, cached against fresh) reach the
+#: same unknowns [rad, -] to the solver's tolerance.
+TRIM_SOLVER_TOL = 1e-9
+#: jaxflight's trim against scipy.optimize.root on the same equations, both converged [rad, rad/s, -].
+SCIPY_ROOT_ATOL = 1e-6
+#: A trimmed turn flown (float64 RK4): its track's turn rate against the trim's [-], [rad/s].
+TURN_RATE_FLOWN_RTOL, TURN_RATE_FLOWN_ATOL = 1e-8, 1e-10
+#: The US 1976 standard atmosphere's table as typed (its digits) [K], [-], [-].
+ISA_TABLE_TEMPERATURE_ATOL, ISA_TABLE_PRESSURE_RTOL, ISA_TABLE_DENSITY_RTOL = 0.01, 2e-4, 3e-4
+#: The ISA sea-level density computed against 1.225 kg/m^3 (exact to 1e-8) [-].
+ISA_SEA_LEVEL_RTOL = 1e-7
+#: Constants typed with 4 to 5 significant digits (ISA 0.7364 kg/m^3, the seed's 0.0023769
+#: slug/ft^3, a side-force jump of 0.32 q S), relative.
+TYPED_DIGITS_RTOL = 1e-4
+TYPED_4_DIGITS_RTOL = 1e-3
+#: The worked hand calculation of tests/test_aero_reference.py, typed to one decimal [N].
+HAND_LIFT_ATOL, HAND_DRAG_ATOL = 0.1, 0.05
+#: Sample variances of Gaussian sequences against their expected values: 3 to 5 standard errors of
+#: the estimate at the tests' sample sizes (relative; absolute for one batch of lanes).
+SAMPLE_VARIANCE_RTOL, SAMPLE_VARIANCE_ATOL = 0.05, 0.02
+#: Wilson intervals typed to 4 decimals (Newcombe 1998, table I).
+FOUR_DECIMALS_ATOL = 1e-4
+#: Physics bounds: how far a model departs from a simplified relation, as stated in the test.
+#: n = 1 / cos(bank) for the body's Euler bank (the lift vector's bank differs by the trimmed
+#: turn's small pitch and sideslip).
+PHYSICS_TURN_LOAD_FACTOR_RTOL = 5e-3
+#: the mean drag change in sinusoidal vertical gusts against its second-order small-angle expansion.
+PHYSICS_GUST_DRAG_RTOL = 2e-3
+#: the propeller's smooth minimum against its eta P / V asymptote at 20 times the crossover speed.
+PHYSICS_PROPELLER_ASYMPTOTE_RTOL = 1e-5
+#: the autopilot's settled pitch against the trim pitch it was given as feed-forward [deg].
+PHYSICS_SETTLED_PITCH_DEG = 0.5
+#: a haversine distance on a sphere against the ellipsoid's 5000 m (flattening ~ 1/300), relative.
+SPHERE_VS_ELLIPSOID_RTOL = 2e-3
+#: A geodetic round trip (world -> longitude, latitude, altitude -> world) over kilometres [m].
+GEODETIC_ROUND_TRIP_ATOL = 1e-6
+#: A sampled function's maximum or integral against the continuous one (a grid of 0.1 deg, the
+#: trapezoid rule on 100 samples a second), relative.
+SAMPLED_FUNCTION_RTOL = 1e-3
+#: Streamed float32 standard deviations in another summation order (cancellation in the sum of
+#: squared deviations), relative.
+F32_STD_REORDERED_RTOL = 1e-4
+#: FGNetFDM packets (float32 angles, double geodetic position) against the recorded table [m], [deg].
+FLIGHTGEAR_REPLAY_ATOL = 1e-3
+#: The NASA check-case CSV's time column against k dt [s].
+CHECKCASE_TIME_ATOL = 1e-6
+#: The replay viewer's JSON keeps 2 decimals of metres, degrees and m/s (0.006 with float32
+#: rounding), 3 decimals of the world y [m]; the live HUD shows 1 decimal of m and 3 of g.
+VIEWER_HUD_ATOL, VIEWER_Y_ATOL = 0.006, 6e-4
+HUD_ALTITUDE_ATOL, HUD_LOAD_FACTOR_ATOL = 0.06, 2e-3
 #: Numbers typed in a data file with 6 significant digits (the C172 file's CG) [m].
 SIX_DIGITS_ATOL = 1e-3
 #: Tacview ACMI text keeps three decimals of seconds and degrees.
@@ -70,8 +155,18 @@ ACMI_POSITION_ATOL_M, ACMI_ANGLE_ATOL_DEG = 0.012, 0.0051
 #: from the same aircraft (float64 rounding through 8 s of flight), per unit of the channel's scale.
 FIT_PREDICTION_ATOL = 1e-7
 
-__all__ = ["ACMI_ANGLE_ATOL_DEG", "ACMI_DECIMALS", "ACMI_POSITION_ATOL_M", "CODEGEN_LOADS_RTOL",
-           "CODEGEN_ROLLOUT_RTOL",
-           "F32_IDENTITY", "F32_SHORT_CHAIN", "F64_IDENTITY", "F64_JACOBIAN_MODES", "F64_REORDERED", "F64_SHORT_CHAIN",
-           "FINITE_DIFFERENCE_ATOL", "FINITE_DIFFERENCE_RTOL", "FIT_PREDICTION_ATOL", "RTOL", "ROUNDOFF",
-           "SIX_DIGITS_ATOL", "tol"]
+__all__ = ["ACMI_ANGLE_ATOL_DEG", "ACMI_DECIMALS", "ACMI_POSITION_ATOL_M", "CENTRAL_DIFFERENCE_ATOL",
+           "CENTRAL_DIFFERENCE_FORMULA_RTOL", "CENTRAL_DIFFERENCE_RTOL", "CENTRAL_DIFFERENCE_SMOOTH_ATOL",
+           "CENTRAL_DIFFERENCE_SMOOTH_RTOL", "CHECKCASE_TIME_ATOL", "CODEGEN_LOADS_RTOL", "CODEGEN_ROLLOUT_RTOL",
+           "DERIVATIVE_PATHS_ATOL", "DERIVATIVE_PATHS_RTOL", "F32_ANGLE", "F32_IDENTITY", "F32_SHORT_CHAIN",
+           "F32_STD_REORDERED_RTOL", "F64_CLOSED_FORM", "F64_IDENTITY", "F64_JACOBIAN_MODES", "F64_LAST_BITS",
+           "F64_LOADS_ATOL", "F64_LONG_CHAIN", "F64_MOMENT_ATOL", "F64_REORDERED", "F64_ROLLOUT",
+           "F64_ROLLOUT_POSITION_ATOL", "F64_SHORT_CHAIN", "FINITE_DIFFERENCE_ATOL", "FINITE_DIFFERENCE_RTOL",
+           "FIT_PREDICTION_ATOL", "FLIGHTGEAR_REPLAY_ATOL", "FOUR_DECIMALS_ATOL", "GEODETIC_ROUND_TRIP_ATOL",
+           "HAND_DRAG_ATOL", "HAND_LIFT_ATOL", "HUD_ALTITUDE_ATOL", "HUD_LOAD_FACTOR_ATOL", "ISA_SEA_LEVEL_RTOL",
+           "ISA_TABLE_DENSITY_RTOL", "ISA_TABLE_PRESSURE_RTOL", "ISA_TABLE_TEMPERATURE_ATOL",
+           "PHYSICS_GUST_DRAG_RTOL", "PHYSICS_PROPELLER_ASYMPTOTE_RTOL", "PHYSICS_SETTLED_PITCH_DEG",
+           "PHYSICS_TURN_LOAD_FACTOR_RTOL", "ROUNDOFF", "RTOL", "SAMPLED_FUNCTION_RTOL", "SAMPLE_VARIANCE_ATOL",
+           "SAMPLE_VARIANCE_RTOL", "SCIPY_ROOT_ATOL", "SIX_DIGITS_ATOL", "SPHERE_VS_ELLIPSOID_RTOL",
+           "TRIM_SOLVER_TOL", "TURN_RATE_FLOWN_ATOL", "TURN_RATE_FLOWN_RTOL", "TYPED_4_DIGITS_RTOL",
+           "TYPED_DIGITS_RTOL", "VIEWER_HUD_ATOL", "VIEWER_Y_ATOL", "tol"]
