@@ -46,11 +46,16 @@ print("RESULT " + json.dumps({{d: case(d) for d in ("float32", "float64")}}))
 """
 
 
-def _run(flags: str) -> dict:
+def _start(flags: str) -> subprocess.Popen:
     env = dict(os.environ, XLA_FLAGS=flags, JAX_PLATFORMS="cpu")
-    proc = subprocess.run([sys.executable, "-c", _CASE], env=env, capture_output=True, text=True, timeout=600)
-    assert proc.returncode == 0, proc.stderr[-3000:]
-    line = next(x for x in proc.stdout.splitlines() if x.startswith("RESULT "))
+    return subprocess.Popen([sys.executable, "-c", _CASE], env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                            text=True)
+
+
+def _result(proc: subprocess.Popen) -> dict:
+    stdout, stderr = proc.communicate(timeout=600)
+    assert proc.returncode == 0, stderr[-3000:]
+    line = next(x for x in stdout.splitlines() if x.startswith("RESULT "))
     return json.loads(line[len("RESULT "):])
 
 
@@ -66,7 +71,13 @@ def test_default_xla_codegen_matches_the_suites():
     if not in_force:  # jaxlib >= 0.11: the whole suite already runs XLA's default codegen
         return
     default_flags = " ".join(f for f in suite_flags.split() if "xla_cpu_use_fusion_emitters" not in f)
-    default, classic = _run(default_flags), _run(suite_flags)
+    # the two compilations run side by side (each compiles on one core: half the wall time on two)
+    procs = [_start(default_flags), _start(suite_flags)]
+    try:
+        default, classic = (_result(p) for p in procs)
+    finally:
+        for p in procs:
+            p.kill()
     for dtype in ("float32", "float64"):
         for name in ("force", "moment"):
             err = _rel(default[dtype][name], classic[dtype][name])
