@@ -22,7 +22,7 @@ from jax.ad_checkpoint import checkpoint_name
 
 from jaxflight.core import vecmath as m
 from jaxflight.core.aircraft import Aircraft
-from jaxflight.core.dispersion import Dispersion
+from jaxflight.core.dispersion import Dispersion, control_gains
 from jaxflight.core.downwash import check_lag
 from jaxflight.core.element_rule import summed_element_loads
 from jaxflight.core.elements import element_params
@@ -77,7 +77,8 @@ def body_loads(aircraft: Aircraft, v_air: m.Vec, omega: m.Vec, controls: Control
     (a custom JVP; see docs/gradients.md).
     """
     u = clipped_controls(controls)
-    surfaces = (u.aileron, u.elevator, u.rudder, u.flap)
+    surfaces = tuple(x if g is None else x * g
+                     for x, g in zip((u.aileron, u.elevator, u.rudder, u.flap), control_gains(dispersion)))
     if aircraft.num_lag or lag:
         check_lag(aircraft, tuple(lag))
         surfaces = (*surfaces, *lag)  # read through ``elements.with_lag_columns``
