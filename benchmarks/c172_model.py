@@ -2,21 +2,37 @@
 
 ``c172_toml(fitted)`` writes the aircraft file: the nominal model built here from published
 numbers (each with its source in a comment), with the parameters that ``benchmarks/c172_jsbsim.py``
-refined against JSBSim's c172x applied and marked. The file is what ``jf.load_aircraft("c172")``
-reads; regenerate it with ``python benchmarks/c172_jsbsim.py --write-model``.
+refined against JSBSim's c172p applied and marked. The file is what ``jf.load_aircraft("c172")``
+reads; regenerate it with ``python benchmarks/c172_jsbsim.py --refine``.
 
-Frames: positions are given in JSBSim's structural frame of the c172x model (inches; x aft from
+The aircraft is c172p's as JSBSim loads it (1880 lb: 1500 lb empty, a 180 lb pilot, 200 lb of
+fuel; CG 1.34 in left, at the pilot's side), so that the two sides of the comparison are the same
+aircraft.
+
+Physical bounds of the fit (``FIT_BOUNDS``, enforced by the fit's box constraints, and
+``TABLE_CL_LIMITS``, enforced when the tables are written; ``check_bounds`` checks a file):
+  * section C_L scales within [0.8, 1.25] (lift-curve slope of a real section against the smooth
+    2-D data of [A&vD]: roughness, Reynolds number, fuselage and strut interference);
+  * C_D scales within [0.5, 2] (profile and parasite drag estimates good to a factor of two);
+  * incidence changes within +-2 deg (rigging, washout, local flow angle at the tail);
+  * control gains within [0.7, 1.3] (chord ratios estimated from the three-view);
+  * no table's C_L beyond its section's source data: the NACA 2412 rows (clean and with a plain
+    aileron) within [-1.05, 1.60], the 30 deg slotted-flap row within 2.8, the NACA 0012 rows
+    (elevator, rudder) within +-1.40 [A&vD]; |C_L| <= 3 anywhere.
+
+Frames: positions are given in JSBSim's structural frame of the c172p model (inches; x aft from
 the firewall datum, y right, z up) and converted to the aircraft file's design frame (feet; x
 forward, y port, z up): x_design = -x / 12, y_design = -y / 12, z_design = z / 12.
 
 Sources (cited by key in the file):
   [POH]   Cessna Aircraft Co., Information Manual, Skyhawk Model 172P (1982): span 36 ft 1 in,
           wing area 174 ft^2, 160 hp Lycoming O-320-D2J, 75 in fixed-pitch propeller.
-  [JSB]   JSBSim's c172x.xml (a 1982 172P "from publicly available data", JSBSim 1.3.3 wheel):
-          metrics (wing 174 ft^2, span 36 ft, chord 4.9 ft, horizontal tail 21.9 ft^2, vertical
-          tail 16.5 ft^2, tail arms 15.7 ft, aero reference point x 43.2 in, z 59.4 in), empty
-          weight 1454 lb at (41.0, 0, 36.5) in with inertia (948, 1346, 1967) slug ft^2, the
-          payload and fuel point masses, the thruster at z 26.6 in, control ranges.
+  [JSB]   JSBSim's c172p.xml ("created using publicly available data", JSBSim 1.3.3 wheel):
+          metrics (wing 174 ft^2, span 35.8 ft, chord 4.9 ft, horizontal tail 21.9 ft^2, vertical
+          tail 16.5 ft^2, tail arm 15.7 ft, aero reference point x 43.2 in, z 59.4 in), empty
+          weight 1500 lb at (41.0, 0, 36.5) in with inertia (948, 1346, 1967) slug ft^2, the
+          pilot's point mass (180 lb), the two 100 lb fuel loads (point masses: no tank radius),
+          the thruster at (-37.7, 0, 26.6) in, control ranges (aerosurface_scale).
   [A&vD]  Abbott & von Doenhoff, Theory of Wing Sections (Dover, 1959), App. IV; NACA TR-824
           (1945): NACA 2412 and 0012 section characteristics (lift slope, zero-lift angle,
           c_l,max and its angle, minimum drag) at Re = 3-6 million, smooth surface.
@@ -24,6 +40,8 @@ Sources (cited by key in the file):
   [Raym]  Raymer, Aircraft Design: A Conceptual Approach, 5th ed.: tail aspect ratios of general
           aviation aircraft (table 4.3: horizontal 3-5, vertical 1.3-2.0), plain-flap drag
           increment 1.7 (c_f/c)^1.38 sin^2(delta) (eq. 12.61), wing weight about 1.3 lb/ft^2.
+  [DATCOM] USAF Stability and Control DATCOM, 5.6.2.1 (as Roskam, Airplane Design Part VI,
+          eq. 10.34): the wing-body interference term of the rolling moment due to sideslip.
   [Ander] Anderson, Fundamentals of Aerodynamics: thin-airfoil flap effectiveness
           tau = 1 - theta_f / pi + sin(theta_f) / pi, cos(theta_f) = 1 - 2 x_hinge / c.
 """
@@ -65,47 +83,37 @@ def flap_effectiveness(chord_ratio: float, viscous: float = 0.8) -> float:
 def flap_rows(section: dict, chord_ratio: float, down_deg: float, up_deg: float, up_is_neutral=False):
     """(cl_down, cl_up, cd_down, cd_up): the section with a plain flap at +down_deg / -up_deg.
 
-    C_L gets the flap's increment a0 tau delta at every angle (the blend between rows is linear
-    in the control, so the surface's effect stays linear); C_D the plain-flap increment [Raym].
+    C_L: the section's curve shifted in angle of attack by the flap's change of zero-lift angle,
+    tau delta [Ander]: in the linear range the increment a0 tau delta at every angle; near stall the
+    flapped section stalls earlier, and its C_L never leaves the clean section's source data [A&vD]
+    (the blend between rows is linear in the control). C_D: the plain-flap increment [Raym].
     """
-    a0 = 0.105  # per deg [A&vD]
     tau = flap_effectiveness(chord_ratio)
+    alpha = np.array(section["alpha"], float)
     cl, cd = np.array(section["cl"]), np.array(section["cd"])
 
     def drag(delta):
         return 1.7 * chord_ratio**1.38 * math.sin(math.radians(delta)) ** 2
 
-    down = (cl + a0 * tau * down_deg, cd + drag(down_deg))
-    up = (cl, cd) if up_is_neutral else (cl - a0 * tau * up_deg, cd + drag(up_deg))
+    down = (np.interp(alpha + tau * down_deg, alpha, cl), cd + drag(down_deg))
+    up = (cl, cd) if up_is_neutral else (np.interp(alpha - tau * up_deg, alpha, cl), cd + drag(up_deg))
     return down[0], up[0], down[1], up[1]
 
 
-def _table_toml(name, section, rows=None, description=""):
-    lines = [f"[tables.{name}]"]
-    if description:
-        lines.append(f'description = "{description}"')
-    fmt = lambda v: "[" + ", ".join(f"{x:.6g}" for x in v) + "]"  # noqa: E731
-    lines += [f"alpha = {fmt(section['alpha'])}", f"cl = {fmt(section['cl'])}", f"cd = {fmt(section['cd'])}"]
-    if rows is not None:
-        cl_d, cl_u, cd_d, cd_u = rows
-        lines += [f"cl_down = {fmt(cl_d)}", f"cl_up = {fmt(cl_u)}", f"cd_down = {fmt(cd_d)}", f"cd_up = {fmt(cd_u)}"]
-    return "\n".join(lines) + "\n"
-
-
 # --- geometry and masses -----------------------------------------------------------------------
-# Wing [POH][JSB]: 36 ft span, 174 ft^2: per side an inboard panel (constant 64 in chord out to
-# 100 in, 44.4 ft^2, flaps) and an outboard one (tapering to 44 in at the 216 in tip, 42.6 ft^2,
+# Wing [POH][JSB]: 35.8 ft span, 174 ft^2: per side an inboard panel (constant 64 in chord out to
+# 100 in, 44.4 ft^2, flaps) and an outboard one (tapering to 44 in at the 215 in tip, 42.6 ft^2,
 # aileron). Panel loads act at the aero reference point's x and z [JSB], at each panel's area
 # centroid spanwise (50 in, 154 in). Incidence +1.5 deg at the root, -1.5 deg at the tip (washout;
 # [Led] lists NACA 2412 at both), interpolated to the centroids; dihedral 1.73 deg [POH].
-WING_SPAN_FT = 36.0
+WING_SPAN_FT = 35.8  # [JSB] (the POH: 36 ft 1 in)
 WING_AREA_FT2 = 174.0
 WING_AR = WING_SPAN_FT**2 / WING_AREA_FT2  # 7.45
 X_ARP, Z_ARP = 43.2, 59.4  # in [JSB]
 
 
 def incidence_at(y_in):
-    return 1.5 - 3.0 * (y_in / 216.0)
+    return 1.5 - 3.0 * (y_in / 214.8)
 
 
 PANELS = [  # name, y centroid [in] (structural, + right), area [ft^2], table, control mix
@@ -114,7 +122,27 @@ PANELS = [  # name, y centroid [in] (structural, + right), area [ft^2], table, c
     ("starboard flap", 50.0, 44.4, "naca2412_flap", {"flap": 1.0}),
     ("starboard aileron", 154.4, 42.6, "naca2412_aileron", {"aileron": -1.0}),
 ]
-DIHEDRAL_DEG = 1.73
+GEOMETRIC_DIHEDRAL_DEG = 1.73  # [POH]
+
+
+def high_wing_dihedral_deg(z_w_ft: float = -2.0, body_depth_ft: float = 4.0) -> float:
+    """The equivalent dihedral [deg] of the high wing's wing-body interference [DATCOM].
+
+    DATCOM 5.6.2.1 (Roskam, Airplane Design VI, eq. 10.34): (Delta C_l_beta)_zw =
+    1.2 sqrt(A) / 57.3 (z_w / b) (2 D / b) per deg, z_w the height of the root quarter chord below
+    the body's centreline (negative for the C172's wing on top of the cabin: about -2 ft [POH three-
+    view]), D the body's depth at the wing (about 4 ft). The element model's rolling moment from
+    dihedral is C_l_beta = -a Gamma sum(S_i y_i) / (S b) (strip theory over the panels, a the
+    panels' finite-wing lift slope); the equivalent dihedral is Delta C_l_beta over that slope.
+    """
+    a0 = math.degrees(0.105)  # per rad [A&vD]
+    a = a0 / (1.0 + a0 / (math.pi * SPAN_EFFICIENCY * WING_AR))
+    span_in = WING_SPAN_FT * 12.0
+    moment_arm = sum(area * abs(y) for _, y, area, _, _ in PANELS) / (WING_AREA_FT2 * span_in)
+    d_clb_per_deg = 1.2 * math.sqrt(WING_AR) / 57.3 * (z_w_ft / WING_SPAN_FT) * (2 * body_depth_ft / WING_SPAN_FT)
+    return math.degrees(-math.degrees(d_clb_per_deg) / (a * moment_arm))
+
+
 # Tails [JSB]: horizontal 21.9 ft^2 and vertical 16.5 ft^2, 15.7 ft behind the aero reference
 # point (x = 231.6 in). Horizontal tail as two panels, aspect ratio 4 [Raym] (span 9.36 ft, panel
 # centroids 28 in out), at the tail cone, z = 30 in (estimated from the three-view); fin area
@@ -122,32 +150,33 @@ DIHEDRAL_DEG = 1.73
 # fuselage and stabiliser) [Raym].
 X_TAIL = X_ARP + 15.7 * 12.0
 HTAIL_AREA, VTAIL_AREA = 21.9, 16.5
+# Stabiliser incidence: -3 deg (leading edge down) relative to the fuselage datum, an estimate (the
+# rigging angle is not published): a statically stable aircraft carries its tail at a few degrees
+# of negative incidence relative to the wing (decalage), so that it trims with the elevator near
+# neutral in cruise. The fit may move it by +-2 deg (FIT_BOUNDS).
+HTAIL_INCIDENCE_DEG = -3.0
 HTAIL_AR, VTAIL_AR = 4.0, 2.0
 SPAN_EFFICIENCY = 0.8  # Oswald-type factor of a strut-braced high wing (one number for all surfaces)
+#: the wing panels' dihedral: geometric [POH] plus the high wing's equivalent dihedral [DATCOM]
+#: (wing-body interference, which strip theory of the panels does not see): about 2.2 deg
+DIHEDRAL_DEG = GEOMETRIC_DIHEDRAL_DEG + high_wing_dihedral_deg()
 # Controls [JSB] (ranges) with chord ratios estimated from the three-view: elevator c_f/c 0.45,
-# +1 = 23 deg down, -1 = 28 deg up (the command scale of c172x; its actuator stops at 19.5 deg);
+# +1 = 23 deg down, -1 = 28 deg up (the command scale of c172p and c172x);
 # aileron 0.25, +15 / -20 deg; rudder 0.40, +-16 deg; flaps (single slotted) 30 deg down.
 ELEVATOR = (0.45, 23.0, 28.0)
 AILERON = (0.25, 15.0, 20.0)
 RUDDER = (0.40, 16.0, 16.0)
 FLAP_DCL_30 = 1.1  # section C_L increment of the 30 deg slotted flap (estimate; not validated here)
 
-# Masses [JSB] (lb, structural in): the loading of c172x as shipped (2480 lb, two pilots, two
-# passengers, luggage, full tanks and its 80 lb "PesticideBomb" point mass 12 ft out on the right
-# wing, here split symmetrically, see below).
-EMPTY = (1454.0, (41.0, 0.0, 36.5), (948.0, 1346.0, 1967.0))  # lb, in, slug ft^2 about the empty CG
-POINT_MASSES = [("pilot", 190.0, (36.0, -14.0, 24.0)), ("copilot", 140.0, (36.0, 14.0, 24.0)),
-                ("passenger 1", 130.0, (60.0, -14.0, 24.0)), ("passenger 2", 106.0, (60.0, 14.0, 24.0)),
-                ("luggage", 120.0, (95.0, 0.0, 24.0)),
-                # c172x's 80 lb "PesticideBomb" sits 144 in out on the right wing (CG 4.2 in right of the
-                # centreline). Split here into two 40 lb masses at +-144 in: the same roll inertia, the CG on
-                # the centreline. jaxflight's thrust acts through the CG while c172x's propeller is on the
-                # centreline, so with the offset CG the drag and thrust lines would differ by 4.2 in, a yaw
-                # moment the element model could only balance with sideslip (tried: 3-8 deg at 40-60 m/s).
-                ("pesticide bomb, left half", 40.0, (41.0, -144.0, 36.0)),
-                ("pesticide bomb, right half", 40.0, (41.0, 144.0, 36.0))]
-TANKS = [("fuel left", 130.0, (48.0, -112.0, 59.4)), ("fuel right", 130.0, (48.0, 112.0, 59.4))]
-TANK_RADIUS_IN = 29.4  # [JSB]; JSBSim gives a tank's contents the inertia 2/5 m r^2 (a sphere)
+# Masses [JSB] (lb, structural in): c172p as loaded (1880 lb): empty weight, the pilot (the other
+# seats and the baggage hold 0 lb in c172p) and 100 lb of fuel in each wing tank. JSBSim gives a
+# tank without a radius no inertia of its own: point masses here too.
+EMPTY = (1500.0, (41.0, 0.0, 36.5), (948.0, 1346.0, 1967.0))  # lb, in, slug ft^2 about the empty CG
+POINT_MASSES = [("pilot", 180.0, (36.0, -14.0, 24.0))]
+TANKS = [("fuel left", 100.0, (56.0, -112.0, 59.4)), ("fuel right", 100.0, (56.0, 112.0, 59.4))]
+TANK_RADIUS_IN = 0.0  # [JSB]: c172p's tanks have none
+# The propeller [JSB] (c172p: prop_75in2f, 75 in, two blades, 1.67 slug ft^2; sense +1): its hub.
+THRUSTER = (-37.7, 0.0, 26.6)
 # Structure carried by the lifting elements (estimates, [Raym] about 1.3 lb/ft^2 of wing): wing
 # panels 55 lb each, horizontal tail panels 14 lb, fin 16 lb; the rest of the empty weight is the
 # "airframe" element, placed and given the local inertia that keep the empty aircraft's CG and
@@ -157,9 +186,12 @@ PANEL_MASS, HTAIL_MASS, FIN_MASS = 55.0, 14.0, 16.0
 # 14 ft^2 with C_D 0.30, a drag area of 4.2 ft^2, on the airframe element (near the CG).
 FUSELAGE = (14.0, 0.30)
 # Engine [POH][JSB]: 160 hp; propeller efficiency 0.8 (typical cruise value); the static thrust,
-# throttle and blend exponents come from c172x's engine and propeller (the fit, see below).
-ENGINE = dict(power=160.0, propeller_efficiency=0.8, static_thrust=420.0, throttle_exponent=1.8,
-              propeller_exponent=4.0, thrust_lapse=1.0)
+# throttle and blend exponents are fitted to c172p's engine and propeller thrust map
+# (``benchmarks/c172_jsbsim.py``, ``fit_engine``; bounds there).
+# fit_engine's result (its effective power sits at its 220 hp bound: at eta 0.8 the eta P / V form
+# needs more than the O-320's 160 hp to follow a fixed-pitch propeller that overspeeds).
+ENGINE = dict(power=220.0, propeller_efficiency=0.8, static_thrust=569.87, throttle_exponent=2.0899,
+              propeller_exponent=13.007, thrust_lapse=1.0)
 
 
 def _design(p):
@@ -173,16 +205,19 @@ def _elements():
     for name, y, area, table, mix in PANELS:
         chord_ft = area / 9.0
         span_ft = 8.33 if "flap" in name else 9.67
-        local = (PANEL_MASS * span_ft**2 / 12, PANEL_MASS * chord_ft**2 / 12, PANEL_MASS * (span_ft**2 + chord_ft**2) / 12)
+        local = (PANEL_MASS * span_ft**2 / 12, PANEL_MASS * chord_ft**2 / 12,
+                 PANEL_MASS * (span_ft**2 + chord_ft**2) / 12)
         port = y < 0
         els.append(dict(name=name, mass=PANEL_MASS, pos=(X_ARP, y, Z_ARP), inertia=local,
                         incidence=-incidence_at(abs(y)), dihedral=-DIHEDRAL_DEG if port else DIHEDRAL_DEG,
                         area=area, table=table, stall=True, deflection=mix, ar=WING_AR))
     half_span_in = math.sqrt(HTAIL_AR * HTAIL_AREA) * 12.0 / 2.0
     for name, sign in (("port elevator", -1.0), ("starboard elevator", 1.0)):
-        local = (HTAIL_MASS * (half_span_in / 12) ** 2 / 12, HTAIL_MASS * 2.3**2 / 12, HTAIL_MASS * (half_span_in / 12) ** 2 / 12)
+        local = (HTAIL_MASS * (half_span_in / 12) ** 2 / 12, HTAIL_MASS * 2.3**2 / 12,
+                 HTAIL_MASS * (half_span_in / 12) ** 2 / 12)
         els.append(dict(name=name, mass=HTAIL_MASS, pos=(X_TAIL, sign * half_span_in / 2.0, 30.0), inertia=local,
-                        incidence=0.0, dihedral=0.0, area=HTAIL_AREA / 2.0, table="naca0012_elevator",
+                        incidence=-HTAIL_INCIDENCE_DEG, dihedral=0.0, area=HTAIL_AREA / 2.0,
+                        table="naca0012_elevator",
                         deflection={"elevator": 1.0}, ar=HTAIL_AR))
     els.append(dict(name="fin", mass=FIN_MASS, pos=(X_TAIL, 0.0, 54.0), inertia=(FIN_MASS * 5.0**2 / 12, 1.0, 1.0),
                     incidence=0.0, dihedral=90.0, area=VTAIL_AREA, table="naca0012_rudder",
@@ -209,79 +244,150 @@ def _elements():
     return els
 
 
-#: parameters refined against JSBSim's c172x by ``benchmarks/c172_jsbsim.py`` (None: nominal).
-FITTED = None
+# --- the fit's groups and physical bounds ------------------------------------------------------
+#: fit groups: inboard and outboard wing apart, so that the fit can place lift spanwise (roll damping)
+FIT_GROUPS = {"inner wing": ["port flap", "starboard flap"], "outer wing": ["port aileron", "starboard aileron"],
+              "elevator": ["port elevator", "starboard elevator"], "fin": ["fin"], "airframe": ["airframe"]}
+LIFTING = ("inner wing", "outer wing", "elevator", "fin")
+#: the physical bounds of every fitted parameter (natural units; see the module doc), enforced by
+#: ``jaxflight.fit``'s box constraints. Incidence: a change [rad], per group in FIT_GROUPS order
+#: (the fin and the airframe pinned: a fin incidence would trim the symmetric part with sideslip).
+FIT_BOUNDS = {"cl_scale": (0.8, 1.25), "cd_scale": (0.5, 2.0),
+              "incidence": ([-math.radians(2.0)] * 3 + [-1e-9, -1e-9], [math.radians(2.0)] * 3 + [1e-9, 1e-9]),
+              "control_gain": (0.7, 1.3)}
+#: prior sigmas (natural units): the bounds' half-widths, weak
+FIT_PRIORS = {"cl_scale": 0.2, "cd_scale": 0.5, "incidence": [math.radians(2.0)] * 3 + [1e-7, 1e-7],
+              "control_gain": 0.2}
+#: C_L limits of each table's rows, from its section's source data [A&vD] (see the module doc):
+#: (lower, upper) for the clean and plain-flapped rows, and the slotted-flap row's upper limit.
+TABLE_CL_LIMITS = {"naca2412_aileron": (-1.05, 1.60), "naca2412_flap": (-1.05, 1.60),
+                   "naca0012_elevator": (-1.40, 1.40), "naca0012_rudder": (-1.40, 1.40)}
+SLOTTED_FLAP_CL_MAX = 2.8
+ABS_CL_MAX = 3.0
+
+
+def fitted_from_params(p: dict) -> dict:
+    """The fit's parameters (``FitResult.params``, labels like ``cl_scale[inner wing]``) as c172_toml's
+    ``fitted`` dict."""
+    return {"cl_scale": {g: p[f"cl_scale[{g}]"] for g in LIFTING if f"cl_scale[{g}]" in p},
+            "cd_scale": {g: p[f"cd_scale[{g}]"] for g in LIFTING + ("airframe",) if f"cd_scale[{g}]" in p},
+            "incidence_deg": {g: math.degrees(p[f"incidence[{g}]"]) for g in LIFTING[:3] if f"incidence[{g}]" in p},
+            "control_gain": {c: p[f"control_gain[{c}]"] for c in ("aileron", "elevator", "rudder")
+                             if f"control_gain[{c}]" in p}}
+
+
+def check_bounds(text: str) -> dict:
+    """The physical bounds checked on an aircraft file's text: {check: True where met}.
+
+    The fitted values are read from the file's ``# fitted`` header lines (as ``c172_toml`` writes
+    them); the tables' C_L from the tables themselves.
+    """
+    import tomllib
+
+    data = tomllib.loads(text)
+    out = {}
+    for name, tab in data.get("tables", {}).items():
+        lo, hi = TABLE_CL_LIMITS.get(name, (-ABS_CL_MAX, ABS_CL_MAX))
+        rows = {k: np.array(tab[k]) for k in ("cl", "cl_down", "cl_up") if k in tab}
+        for k, v in rows.items():
+            top = SLOTTED_FLAP_CL_MAX if (name == "naca2412_flap" and k == "cl_down") else hi
+            out[f"{name}.{k} within [{lo:g}, {top:g}]"] = bool(v.min() >= lo - 1e-9 and v.max() <= top + 1e-9)
+            out[f"{name}.{k} |C_L| <= {ABS_CL_MAX:g}"] = bool(np.abs(v).max() <= ABS_CL_MAX)
+    limits = {"cl_scale": FIT_BOUNDS["cl_scale"], "cd_scale": FIT_BOUNDS["cd_scale"],
+              "control_gain": FIT_BOUNDS["control_gain"], "incidence_deg": (-2.0, 2.0)}
+    for line in text.splitlines():
+        if not line.startswith("# fitted "):
+            continue
+        kind, _, rest = line[len("# fitted "):].partition(": ")
+        if kind not in limits:
+            continue
+        lo, hi = limits[kind]
+        for item in rest.split(", "):
+            group, _, value = item.rpartition(" ")
+            ok = lo - 1e-9 <= float(value) <= hi + 1e-9
+            out[f"{kind}[{group}] = {float(value):.4g} within [{lo:g}, {hi:g}]"] = ok
+    return out
+
+
+def _clip_rows(name: str, rows: dict) -> dict:
+    """Each C_L row clipped to its section's source data (TABLE_CL_LIMITS, SLOTTED_FLAP_CL_MAX)."""
+    lo, hi = TABLE_CL_LIMITS[name]
+    out = {}
+    for k, v in rows.items():
+        top = SLOTTED_FLAP_CL_MAX if (name == "naca2412_flap" and k == "cl_down") else hi
+        out[k] = np.clip(np.asarray(v, float), lo, top) if k.startswith("cl") else np.asarray(v, float)
+    return out
 
 
 def c172_toml(fitted: dict | None = None, note: str = "") -> str:
     """The aircraft file text; ``fitted``: {"engine": {...}, "cl_scale": {group: s}, "cd_scale": {...},
-    "incidence_deg": {group: d}, "control_gain": {control: g}} from the JSBSim refinement."""
+    "incidence_deg": {group: d}, "control_gain": {control: g}} from the JSBSim refinement (each
+    inside FIT_BOUNDS; the tables' C_L are clipped to TABLE_CL_LIMITS after scaling)."""
     fitted = fitted or {}
     eng = dict(ENGINE, **fitted.get("engine", {}))
-    groups = {"inner wing": ("port flap", "starboard flap"), "outer wing": ("port aileron", "starboard aileron"),
-              "elevator": ("port elevator", "starboard elevator"), "fin": ("fin",), "airframe": ("airframe",)}
-    group_of = {n: g for g, names in groups.items() for n in names}
+    group_of = {n: g for g, names in FIT_GROUPS.items() for n in names}
     out = [
         "# Cessna 172P Skyhawk as jaxflight elements. Generated by benchmarks/c172_model.py (sources: its",
-        "# docstring, cited here by key: [POH] Cessna 172P information manual, [JSB] JSBSim c172x.xml,",
+        "# docstring, cited here by key: [POH] Cessna 172P information manual, [JSB] JSBSim c172p.xml,",
         "# [A&vD] Abbott & von Doenhoff / NACA TR-824, [Led] Lednicer's airfoil guide, [Raym] Raymer,",
-        "# [Ander] Anderson). Refined against JSBSim's c172x by benchmarks/c172_jsbsim.py, which also",
+        "# [Ander] Anderson). Refined against JSBSim's c172p by benchmarks/c172_jsbsim.py, which also",
         "# validates it (docs/aircraft_models.md); 'fitted' marks every number the refinement changed.",
+        "# The aircraft is c172p's as loaded: 1880 lb (empty 1500 lb, pilot 180 lb, fuel 2 x 100 lb).",
+        "# Physical bounds of the fit (enforced by jaxflight.fit's box constraints): section C_L scales",
+        f"# [{FIT_BOUNDS['cl_scale'][0]:g}, {FIT_BOUNDS['cl_scale'][1]:g}], C_D scales [{FIT_BOUNDS['cd_scale'][0]:g}, "
+        f"{FIT_BOUNDS['cd_scale'][1]:g}], incidence changes +-2 deg,",
+        f"# control gains [{FIT_BOUNDS['control_gain'][0]:g}, {FIT_BOUNDS['control_gain'][1]:g}]; every table's C_L "
+        "clipped to its section's source data [A&vD]: NACA 2412",
+        f"# rows within [-1.05, 1.60], the 30 deg slotted-flap row <= {SLOTTED_FLAP_CL_MAX:g}, NACA 0012 rows within "
+        f"+-1.40; |C_L| <= {ABS_CL_MAX:g} everywhere.",
     ]
     if note:
-        out += [f"# {line}" for line in note.splitlines()]
+        out += [f"# fitted {line}" for line in note.splitlines()]
     out += ['name = "c172"',
-            'description = "Cessna 172P element model: public geometry, NACA 2412 / 0012 sections, refined against JSBSim c172x"',
+            'description = "Cessna 172P element model: public geometry, NACA 2412 / 0012 sections, c172p\'s '
+            'mass properties, refined within physical bounds against JSBSim c172p"',
             "", "[units]", 'length = "ft"', 'mass = "lb"', 'force = "lbf"', 'angle = "deg"', 'power = "hp"', "",
             "[propulsion]",
-            "# 160 hp [POH]; eta 0.8 (typical); static thrust, throttle and blend exponents fitted to c172x's",
-            "# engine and propeller thrust at 1000 m (benchmarks/c172_jsbsim.py, thrust map).",
-            f"power = {eng['power']:.6g}",
-            f"static_thrust = {eng['static_thrust']:.6g}" + ("  # fitted" if "static_thrust" in fitted.get("engine", {}) else ""),
-            f"propeller_efficiency = {eng['propeller_efficiency']:.6g}" + ("  # fitted" if "propeller_efficiency" in fitted.get("engine", {}) else ""),
-            f"throttle_exponent = {eng['throttle_exponent']:.6g}" + ("  # fitted" if "throttle_exponent" in fitted.get("engine", {}) else ""),
-            f"propeller_exponent = {eng['propeller_exponent']:.6g}" + ("  # fitted" if "propeller_exponent" in fitted.get("engine", {}) else ""),
+            "# 160 hp [POH]; eta 0.8 (typical); static thrust, throttle and blend exponents fitted to c172p's",
+            "# engine and propeller thrust at 1000 m (benchmarks/c172_jsbsim.py, fit_engine).",
+            *(f"{k} = {eng[k]:.6g}" + ("  # fitted" if k in fitted.get("engine", {}) else "")
+              for k in ("power", "static_thrust", "propeller_efficiency", "throttle_exponent", "propeller_exponent")),
             f"thrust_lapse = {eng['thrust_lapse']:.6g}", ""]
     cl_scale = fitted.get("cl_scale", {})
     cd_scale = fitted.get("cd_scale", {})
     gain = fitted.get("control_gain", {})
     inc = fitted.get("incidence_deg", {})
 
-    def scaled(section, rows, group):
+    def table(name, section, rows, group, description):
         s, d = cl_scale.get(group, 1.0), cd_scale.get(group, 1.0)
-        sec = dict(alpha=section["alpha"], cl=list(np.array(section["cl"]) * s), cd=list(np.array(section["cd"]) * d))
-        if rows is None:
-            return sec, None
-        return sec, (rows[0] * s, rows[1] * s, rows[2] * d, rows[3] * d)
-
-    def mark(group, what):
-        return f" (fitted: C_L x {cl_scale[group]:.4g})" if what == "cl" and group in cl_scale else ""
-
-    def cd_mark(group):
-        return f", C_D x {cd_scale[group]:.4g} (fitted)" if group in cd_scale else ""
+        data = {"cl": np.array(section["cl"]) * s, "cd": np.array(section["cd"]) * d}
+        if rows is not None:
+            data.update(cl_down=np.array(rows[0]) * s, cl_up=np.array(rows[1]) * s, cd_down=np.array(rows[2]) * d,
+                        cd_up=np.array(rows[3]) * d)
+        data = _clip_rows(name, data)
+        if group in cl_scale:
+            description += f" (fitted: C_L x {s:.4g}, then clipped to the section's source C_L)"
+        if group in cd_scale:
+            description += f", C_D x {d:.4g} (fitted)"
+        fmt = lambda v: "[" + ", ".join(f"{x:.6g}" for x in v) + "]"  # noqa: E731
+        lines = [f"[tables.{name}]", f'description = "{description}"', f"alpha = {fmt(section['alpha'])}"]
+        lines += [f"{k} = {fmt(data[k])}" for k in ("cl", "cd", "cl_down", "cl_up", "cd_down", "cd_up") if k in data]
+        return "\n".join(lines) + "\n"
 
     ch, dn, upd = AILERON
-    sec, rows = scaled(NACA2412, flap_rows(NACA2412, ch, dn, upd), "outer wing")
-    out.append(_table_toml("naca2412_aileron", sec, rows,
-                           f"NACA 2412 [A&vD] with a plain aileron c_f/c = {ch}: down row +{dn} deg, up row -{upd} deg"
-                           + mark("outer wing", "cl") + cd_mark("outer wing")))
-    flap = list(np.array(NACA2412["cl"]) + FLAP_DCL_30), list(NACA2412["cl"]), \
-        list(np.array(NACA2412["cd"]) + 1.7 * 0.3**1.38 * math.sin(math.radians(30.0)) ** 2), list(NACA2412["cd"])
-    sec, rows = scaled(NACA2412, tuple(np.array(r) for r in flap), "inner wing")
-    out.append(_table_toml("naca2412_flap", sec, rows,
-                           f"NACA 2412 [A&vD]; down row: 30 deg slotted flap, C_L + {FLAP_DCL_30} (estimate); no up row"
-                           + mark("inner wing", "cl") + cd_mark("inner wing")))
+    out.append(table("naca2412_aileron", NACA2412, flap_rows(NACA2412, ch, dn, upd), "outer wing",
+                     f"NACA 2412 [A&vD] with a plain aileron c_f/c = {ch}: down row +{dn} deg, up row -{upd} deg"))
+    flap = (np.array(NACA2412["cl"]) + FLAP_DCL_30, np.array(NACA2412["cl"]),
+            np.array(NACA2412["cd"]) + 1.7 * 0.3**1.38 * math.sin(math.radians(30.0)) ** 2, np.array(NACA2412["cd"]))
+    out.append(table("naca2412_flap", NACA2412, flap, "inner wing",
+                     f"NACA 2412 [A&vD]; down row: 30 deg slotted flap, C_L + {FLAP_DCL_30} (estimate); no up row"))
     ch, dn, upd = ELEVATOR
-    sec, rows = scaled(NACA0012, flap_rows(NACA0012, ch, dn, upd), "elevator")
-    out.append(_table_toml("naca0012_elevator", sec, rows,
-                           f"NACA 0012 [A&vD] with an elevator c_f/c = {ch}: down row +{dn} deg, up row -{upd} deg"
-                           + mark("elevator", "cl") + cd_mark("elevator")))
+    out.append(table("naca0012_elevator", NACA0012, flap_rows(NACA0012, ch, dn, upd), "elevator",
+                     f"NACA 0012 [A&vD] with an elevator c_f/c = {ch}: down row +{dn} deg, up row -{upd} deg"))
     ch, dn, upd = RUDDER
-    sec, rows = scaled(NACA0012, flap_rows(NACA0012, ch, dn, upd), "fin")
-    out.append(_table_toml("naca0012_rudder", sec, rows,
-                           f"NACA 0012 [A&vD] with a rudder c_f/c = {ch}: +-{dn} deg (+ rudder: yaw right)"
-                           + mark("fin", "cl") + cd_mark("fin")))
-    out.append("# Design frame: JSBSim's structural frame of c172x turned to x forward, y port, z up, in feet.")
+    out.append(table("naca0012_rudder", NACA0012, flap_rows(NACA0012, ch, dn, upd), "fin",
+                     f"NACA 0012 [A&vD] with a rudder c_f/c = {ch}: +-{dn} deg (+ rudder: yaw right)"))
+    out.append("# Design frame: JSBSim's structural frame of c172p turned to x forward, y port, z up, in feet.")
     for e in _elements():
         out.append("[[elements]]")
         out.append(f'name = "{e["name"]}"')
@@ -306,7 +412,8 @@ def c172_toml(fitted: dict | None = None, note: str = "") -> str:
         elif "drag" in e:
             s = cd_scale.get("airframe", 1.0)
             out.append(f"area = {e['area']:.6g}")
-            out.append(f"drag_coefficient = {e['drag'] * s:.6g}" + (f"  # fitted: x {s:.4g}" if "airframe" in cd_scale else ""))
+            out.append(f"drag_coefficient = {e['drag'] * s:.6g}"
+                       + (f"  # fitted: x {s:.4g}" if "airframe" in cd_scale else ""))
         else:
             out.append('table = "none"')
         out.append("")

@@ -61,6 +61,8 @@ F32_SHORT_CHAIN = ROUNDOFF["float32"]["short_chain"]
 FINITE_DIFFERENCE_RTOL, FINITE_DIFFERENCE_ATOL = 1e-5, 1e-6
 #: Numbers typed in a data file with 6 significant digits (the C172 file's CG) [m].
 SIX_DIGITS_ATOL = 1e-3
+#: Numbers typed in a data file with 6 significant digits, relative.
+SIX_DIGITS_RTOL = 1e-5
 #: Tacview ACMI text keeps three decimals of seconds and degrees.
 ACMI_DECIMALS = 1e-3
 #: What the ACMI writer's stated rounding allows: 7 decimals of a degree (<= 0.6 cm), 2 of a metre
@@ -70,8 +72,21 @@ ACMI_POSITION_ATOL_M, ACMI_ANGLE_ATOL_DEG = 0.012, 0.0051
 #: from the same aircraft (float64 rounding through 8 s of flight), per unit of the channel's scale.
 FIT_PREDICTION_ATOL = 1e-7
 
-__all__ = ["ACMI_ANGLE_ATOL_DEG", "ACMI_DECIMALS", "ACMI_POSITION_ATOL_M", "CODEGEN_LOADS_RTOL",
+#: The C172 against JSBSim's c172p (tests/test_c172.py; the issue-22 criteria of
+#: benchmarks/jsbsim_validation.py): level-trim angle of attack [deg], throttle [0-1] and elevator
+#: [jaxflight units, 1 = full deflection: 23 deg down / 28 deg up], and the relative error of a mode's
+#: natural frequency. Model tolerances: two different models of one aircraft.
+C172_TRIM_ALPHA_DEG = 1.0
+C172_TRIM_THROTTLE = 0.05
+C172_TRIM_ELEVATOR = 0.1
+C172_MODE_FREQUENCY_RTOL = 0.2
+#: The C172 file's mass properties against c172p's as JSBSim loads it: 17 elements' numbers kept
+#: to 6 significant digits, summed (parallel axes) [relative].
+C172_INERTIA_RTOL = 1e-4
+
+__all__ = ["C172_INERTIA_RTOL", "C172_MODE_FREQUENCY_RTOL", "C172_TRIM_ALPHA_DEG", "C172_TRIM_ELEVATOR",
+           "C172_TRIM_THROTTLE", "ACMI_ANGLE_ATOL_DEG", "ACMI_DECIMALS", "ACMI_POSITION_ATOL_M", "CODEGEN_LOADS_RTOL",
            "CODEGEN_ROLLOUT_RTOL",
            "F32_IDENTITY", "F32_SHORT_CHAIN", "F64_IDENTITY", "F64_JACOBIAN_MODES", "F64_REORDERED", "F64_SHORT_CHAIN",
            "FINITE_DIFFERENCE_ATOL", "FINITE_DIFFERENCE_RTOL", "FIT_PREDICTION_ATOL", "RTOL", "ROUNDOFF",
-           "SIX_DIGITS_ATOL", "tol"]
+           "SIX_DIGITS_ATOL", "SIX_DIGITS_RTOL", "tol"]
