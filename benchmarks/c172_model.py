@@ -156,6 +156,49 @@ HTAIL_AREA, VTAIL_AREA = 21.9, 16.5
 # neutral in cruise. The fit may move it by +-2 deg (FIT_BOUNDS).
 HTAIL_INCIDENCE_DEG = -3.0
 HTAIL_AR, VTAIL_AR = 4.0, 2.0
+
+
+def fin_sidewash_factor(z_w_ft: float = -2.0, body_depth_ft: float = 4.5) -> float:
+    """(1 + d sigma / d beta) eta_v of the fin [DATCOM 5.4.1.1]: sidewash and dynamic pressure at the fin.
+
+    0.724 + 3.06 (S_v / S) / (1 + cos Lambda) + 0.4 z_w / z_f + 0.009 A, with Lambda = 0 (the
+    wing's quarter-chord sweep), z_w the wing root's height below the body's centreline (-2 ft,
+    high wing), z_f the body's depth (4.5 ft) [POH three-view]. It multiplies the fin's C_L (a
+    property of the flow at the fin, not of its section; not fitted).
+    """
+    return 0.724 + 3.06 * (VTAIL_AREA / WING_AREA_FT2) / 2.0 + 0.4 * z_w_ft / body_depth_ft + 0.009 * WING_AR
+
+
+FIN_SIDEWASH = fin_sidewash_factor()  # about 0.76
+
+
+def body_yaw_stiffness(k_n: float = 0.0012, k_rl: float = 2.0, side_area_ft2: float = 55.0,
+                       length_ft: float = 25.0) -> float:
+    """The fuselage's C_n_beta [1/rad] [DATCOM 5.2.3.1]: -57.3 K_N K_Rl (S_BS / S) (l_B / b).
+
+    K_N (about 0.0012 per deg) and K_Rl (about 2.0 at the body's Reynolds number, 2.7e7 at 50 m/s)
+    read from DATCOM's charts for the C172's body: side projected area S_BS about 55 ft^2, length
+    l_B about 25 ft [POH three-view] (estimates). The destabilising yaw moment of the body, which
+    the fin's stiffness (a strip of the fin) does not include: about -0.030.
+    """
+    return -57.3 * k_n * k_rl * (side_area_ft2 / WING_AREA_FT2) * (length_ft / WING_SPAN_FT)
+
+
+# The fuselage as one vertical slender element ahead of the CG (station -30 in, the cowling, at
+# the CG's height), with the slender-body lift slope of a low aspect ratio (0.5) surface, sized so
+# that its yaw moment is the body's C_n_beta above: area = -C_n_beta S b / (a x_f), a the element's
+# lift slope. It adds the body's side force too (C_Y_beta about -0.2 / rad).
+FUSELAGE_SIDE_STATION, FUSELAGE_SIDE_AR = (-30.0, 0.0, 37.7), 0.5
+FUSELAGE_SIDE_TABLE = dict(alpha=[-30.0, -20.0, -10.0, 0.0, 10.0, 20.0, 30.0],
+                           cl=[-1.0, -0.8, -0.5, 0.0, 0.5, 0.8, 1.0], cd=[0.0] * 7)
+
+
+def fuselage_side_area(cg_station_in: float) -> float:
+    """The fuselage side element's area [ft^2] (see FUSELAGE_SIDE_STATION)."""
+    a0 = math.degrees(0.05)  # the table's slope, per rad
+    a = a0 / (1.0 + a0 / (math.pi * SPAN_EFFICIENCY * FUSELAGE_SIDE_AR))
+    arm_ft = (cg_station_in - FUSELAGE_SIDE_STATION[0]) / 12.0
+    return -body_yaw_stiffness() * WING_AREA_FT2 * WING_SPAN_FT / (a * arm_ft)
 SPAN_EFFICIENCY = 0.8  # Oswald-type factor of a strut-braced high wing (one number for all surfaces)
 #: the wing panels' dihedral: geometric [POH] plus the high wing's equivalent dihedral [DATCOM]
 #: (wing-body interference, which strip theory of the panels does not see): about 2.2 deg
@@ -175,6 +218,7 @@ EMPTY = (1500.0, (41.0, 0.0, 36.5), (948.0, 1346.0, 1967.0))  # lb, in, slug ft^
 POINT_MASSES = [("pilot", 180.0, (36.0, -14.0, 24.0))]
 TANKS = [("fuel left", 100.0, (56.0, -112.0, 59.4)), ("fuel right", 100.0, (56.0, 112.0, 59.4))]
 TANK_RADIUS_IN = 0.0  # [JSB]: c172p's tanks have none
+CG_STATION_IN = 42.117  # c172p's loaded CG station [JSB] (the sum of the masses above)
 # The propeller [JSB] (c172p: prop_75in2f, 75 in, two blades, 1.67 slug ft^2; sense +1): its hub.
 THRUSTER = (-37.7, 0.0, 26.6)
 # Structure carried by the lifting elements (estimates, [Raym] about 1.3 lb/ft^2 of wing): wing
@@ -222,6 +266,9 @@ def _elements():
     els.append(dict(name="fin", mass=FIN_MASS, pos=(X_TAIL, 0.0, 54.0), inertia=(FIN_MASS * 5.0**2 / 12, 1.0, 1.0),
                     incidence=0.0, dihedral=90.0, area=VTAIL_AREA, table="naca0012_rudder",
                     deflection={"rudder": 1.0}, ar=VTAIL_AR))
+    els.append(dict(name="fuselage side", mass=1.0, pos=FUSELAGE_SIDE_STATION, inertia=(0.0, 0.0, 0.0),
+                    incidence=0.0, dihedral=90.0, area=fuselage_side_area(CG_STATION_IN), table="fuselage_side",
+                    deflection={}, ar=FUSELAGE_SIDE_AR))
     # the airframe: empty weight minus the lifting elements' structure, keeping the empty CG and inertia
     m_e, p_e, j_e = EMPTY
     lifting = list(els)
@@ -261,7 +308,7 @@ FIT_PRIORS = {"cl_scale": 0.2, "cd_scale": 0.5, "incidence": [math.radians(2.0)]
 #: C_L limits of each table's rows, from its section's source data [A&vD] (see the module doc):
 #: (lower, upper) for the clean and plain-flapped rows, and the slotted-flap row's upper limit.
 TABLE_CL_LIMITS = {"naca2412_aileron": (-1.05, 1.60), "naca2412_flap": (-1.05, 1.60),
-                   "naca0012_elevator": (-1.40, 1.40), "naca0012_rudder": (-1.40, 1.40)}
+                   "naca0012_elevator": (-1.40, 1.40), "naca0012_rudder": (-1.40, 1.40), "fuselage_side": (-1.0, 1.0)}
 SLOTTED_FLAP_CL_MAX = 2.8
 ABS_CL_MAX = 3.0
 
@@ -358,15 +405,17 @@ def c172_toml(fitted: dict | None = None, note: str = "") -> str:
     gain = fitted.get("control_gain", {})
     inc = fitted.get("incidence_deg", {})
 
-    def table(name, section, rows, group, description):
-        s, d = cl_scale.get(group, 1.0), cd_scale.get(group, 1.0)
+    def table(name, section, rows, group, description, factor=1.0):
+        s, d = cl_scale.get(group, 1.0) * factor, cd_scale.get(group, 1.0)
         data = {"cl": np.array(section["cl"]) * s, "cd": np.array(section["cd"]) * d}
         if rows is not None:
             data.update(cl_down=np.array(rows[0]) * s, cl_up=np.array(rows[1]) * s, cd_down=np.array(rows[2]) * d,
                         cd_up=np.array(rows[3]) * d)
         data = _clip_rows(name, data)
+        if factor != 1.0:
+            description += f"; C_L x {factor:.4g}, the fin's sidewash and dynamic pressure [DATCOM]"
         if group in cl_scale:
-            description += f" (fitted: C_L x {s:.4g}, then clipped to the section's source C_L)"
+            description += f" (fitted: C_L x {cl_scale[group]:.4g}, then clipped to the section's source C_L)"
         if group in cd_scale:
             description += f", C_D x {d:.4g} (fitted)"
         fmt = lambda v: "[" + ", ".join(f"{x:.6g}" for x in v) + "]"  # noqa: E731
@@ -386,7 +435,11 @@ def c172_toml(fitted: dict | None = None, note: str = "") -> str:
                      f"NACA 0012 [A&vD] with an elevator c_f/c = {ch}: down row +{dn} deg, up row -{upd} deg"))
     ch, dn, upd = RUDDER
     out.append(table("naca0012_rudder", NACA0012, flap_rows(NACA0012, ch, dn, upd), "fin",
-                     f"NACA 0012 [A&vD] with a rudder c_f/c = {ch}: +-{dn} deg (+ rudder: yaw right)"))
+                     f"NACA 0012 [A&vD] with a rudder c_f/c = {ch}: +-{dn} deg (+ rudder: yaw right)",
+                     factor=FIN_SIDEWASH))
+    out.append(table("fuselage_side", FUSELAGE_SIDE_TABLE, None, "",
+                     "the fuselage's side force and yaw moment (slender element ahead of the CG, sized to the body's "
+                     "C_n_beta [DATCOM]); its drag is the airframe element's"))
     out.append("# Design frame: JSBSim's structural frame of c172p turned to x forward, y port, z up, in feet.")
     for e in _elements():
         out.append("[[elements]]")
@@ -396,7 +449,7 @@ def c172_toml(fitted: dict | None = None, note: str = "") -> str:
         out.append("position = [" + ", ".join(f"{c:.6g}" for c in pos) + "]")
         out.append("inertia = [" + ", ".join(f"{c:.6g}" for c in e["inertia"]) + "]")
         if "table" in e:
-            g = group_of[e["name"]]
+            g = group_of.get(e["name"], "")
             i_deg = e["incidence"] + inc.get(g, 0.0)  # the file's sign (-geometric), as the fit adds it
             out.append(f"incidence = {i_deg:.6g}" + (f"  # fitted: {inc[g]:+.3f} deg" if g in inc else ""))
             out.append(f"dihedral = {e['dihedral']:.6g}")
@@ -407,8 +460,9 @@ def c172_toml(fitted: dict | None = None, note: str = "") -> str:
             if e.get("stall"):
                 out.append("stall_warning = true")
             mix = {k: v * gain.get(k, 1.0) for k, v in e["deflection"].items()}
-            out.append("deflection = { " + ", ".join(f"{k} = {v:.6g}" for k, v in mix.items()) + " }"
-                       + ("  # fitted gain" if any(k in gain for k in e["deflection"]) else ""))
+            if mix:
+                out.append("deflection = { " + ", ".join(f"{k} = {v:.6g}" for k, v in mix.items()) + " }"
+                           + ("  # fitted gain" if any(k in gain for k in e["deflection"]) else ""))
         elif "drag" in e:
             s = cd_scale.get("airframe", 1.0)
             out.append(f"area = {e['area']:.6g}")
