@@ -15,13 +15,15 @@ builds c172p's mass, CG and inertia as loaded. c172x stays a documented second c
 model is not fitted to it.
 
 Refinement (``--refine``), on records that the validation does not use (``jaxflight.fit``,
-multiple shooting, Levenberg-Marquardt): C_L and C_D scales, incidences and control gains per
-surface group, every one inside the physical bounds of ``c172_model.FIT_BOUNDS`` (enforced by the
-fit's box constraints: C_L scales [0.8, 1.25], C_D scales [0.5, 2], incidences +-2 deg, control
-gains [0.7, 1.3]); the tables are written with their C_L clipped to the section's source data
-(``c172_model``). JSBSim c172p records at 1000 m: steady level flight at 32, 42 and 58 m/s and, at
-45 m/s, an elevator 3-2-1-1, an aileron 3-2-1-1, a rudder doublet and a throttle doublet (10 s
-each), with the sensor noise of ``records.TYPICAL_NOISE``; 5 s shooting segments.
+multiple shooting, Levenberg-Marquardt): the longitudinal model only, C_L and C_D scales and
+incidences of the wing and the horizontal tail, the airframe's C_D scale and the elevator's gain,
+every one inside the physical bounds of ``c172_model.FIT_BOUNDS`` (enforced by the fit's box
+constraints: C_L scales [0.8, 1.25], C_D scales [0.5, 2], incidences +-2 deg, elevator gain
+[0.7, 1.3]); the tables are written with their C_L clipped to the section's source data
+(``c172_model``). The lateral-directional model is not fitted (lifting line, DATCOM). JSBSim
+c172p records at 1000 m: steady level flight at 32, 42 and 58 m/s and, at 45 m/s, an elevator
+3-2-1-1 and a throttle doublet (10 s each), with the sensor noise of ``records.TYPICAL_NOISE``;
+5 s shooting segments.
 
 Validation: the 34 criteria of ``benchmarks/jsbsim_validation.py`` (trims 30-60 m/s, three held-out
 30 s manoeuvres at 50 m/s, modes at 35, 50, 60 m/s).
@@ -57,7 +59,6 @@ OUT = Path(__file__).parent / "results" / "c172_jsbsim.json"
 OUT_SECOND = Path(__file__).parent / "results" / "c172x_jsbsim.json"
 MODEL_FILE = Path(jf.__file__).parent / "data" / "c172.toml"
 ALTITUDE = V.ALTITUDE
-#: fit groups: inboard and outboard wing apart, so that the fit can place lift spanwise (roll damping)
 GROUPS = c172_model.FIT_GROUPS
 FREE = "cl_scale,cd_scale,incidence,control_gain"
 EVERY = 6  # JSBSim steps per record sample: 20 Hz
@@ -67,8 +68,6 @@ SEGMENT = 100  # samples per multiple-shooting segment (5 s)
 def training_inputs():
     return {
         "elevator 3211": {"elevator": lambda t: float(mn.three_two_one_one(t, start=1.0, unit=0.4, amplitude=0.08))},
-        "aileron 3211": {"aileron": lambda t: float(mn.three_two_one_one(t, start=1.0, unit=0.4, amplitude=0.12))},
-        "rudder doublet": {"rudder": lambda t: float(mn.doublet(t, start=1.0, width=0.8, amplitude=0.2))},
         "throttle doublet": {"throttle": lambda t: float(mn.doublet(t, start=1.0, width=2.0, amplitude=0.12))},
     }
 

@@ -123,9 +123,13 @@ PANELS = [  # name, y centroid [in] (structural, + right), area [ft^2], table, c
     ("starboard aileron", 154.4, 42.6, "naca2412_aileron", {"aileron": -1.0}),
 ]
 GEOMETRIC_DIHEDRAL_DEG = 1.73  # [POH]
+#: whether the element model applies the antisymmetric lifting-line factor to antisymmetric loading
+#: (True once the lifting-line factors per loading, branch liftline, are merged)
+ANTISYMMETRIC_LIFTING_LINE = False
 
 
-def high_wing_dihedral_deg(z_w_ft: float = -2.0, body_depth_ft: float = 4.0) -> float:
+def high_wing_dihedral_deg(z_w_ft: float = -2.0, body_depth_ft: float = 4.0,
+                           antisymmetric: bool | None = None) -> float:
     """The equivalent dihedral [deg] of the high wing's wing-body interference [DATCOM].
 
     DATCOM 5.6.2.1 (Roskam, Airplane Design VI, eq. 10.34): (Delta C_l_beta)_zw =
@@ -133,10 +137,14 @@ def high_wing_dihedral_deg(z_w_ft: float = -2.0, body_depth_ft: float = 4.0) -> 
     the body's centreline (negative for the C172's wing on top of the cabin: about -2 ft [POH three-
     view]), D the body's depth at the wing (about 4 ft). The element model's rolling moment from
     dihedral is C_l_beta = -a Gamma sum(S_i y_i) / (S b) (strip theory over the panels, a the
-    panels' finite-wing lift slope); the equivalent dihedral is Delta C_l_beta over that slope.
+    panels' finite-wing lift slope of the antisymmetric loading that sideslip on a dihedral wing
+    gives: a0 / (1 + 2 a0 / (pi e AR)) where the element model uses lifting-line factors per
+    loading (``ANTISYMMETRIC_LIFTING_LINE``), else the symmetric a0 / (1 + a0 / (pi e AR))); the
+    equivalent dihedral is Delta C_l_beta over that slope.
     """
     a0 = math.degrees(0.105)  # per rad [A&vD]
-    a = a0 / (1.0 + a0 / (math.pi * SPAN_EFFICIENCY * WING_AR))
+    anti = ANTISYMMETRIC_LIFTING_LINE if antisymmetric is None else antisymmetric
+    a = a0 / (1.0 + (2.0 if anti else 1.0) * a0 / (math.pi * SPAN_EFFICIENCY * WING_AR))
     span_in = WING_SPAN_FT * 12.0
     moment_arm = sum(area * abs(y) for _, y, area, _, _ in PANELS) / (WING_AREA_FT2 * span_in)
     d_clb_per_deg = 1.2 * math.sqrt(WING_AR) / 57.3 * (z_w_ft / WING_SPAN_FT) * (2 * body_depth_ft / WING_SPAN_FT)
@@ -292,19 +300,24 @@ def _elements():
 
 
 # --- the fit's groups and physical bounds ------------------------------------------------------
-#: fit groups: inboard and outboard wing apart, so that the fit can place lift spanwise (roll damping)
-FIT_GROUPS = {"inner wing": ["port flap", "starboard flap"], "outer wing": ["port aileron", "starboard aileron"],
-              "elevator": ["port elevator", "starboard elevator"], "fin": ["fin"], "airframe": ["airframe"]}
-LIFTING = ("inner wing", "outer wing", "elevator", "fin")
+#: fit groups: the wing (its spanwise loading is the lifting line's, not a fitted quantity), the
+#: horizontal tail, and the airframe's drag. The lateral-directional model (fin, ailerons, rudder,
+#: the fuselage's side force) is not fitted: it comes from the sections, the lifting line and DATCOM.
+FIT_GROUPS = {"wing": ["port aileron", "port flap", "starboard flap", "starboard aileron"],
+              "tail": ["port elevator", "starboard elevator"], "airframe": ["airframe"]}
+LIFTING = ("wing", "tail")
+_GAIN_PIN = (1.0 - 1e-9, 1.0 + 1e-9)
 #: the physical bounds of every fitted parameter (natural units; see the module doc), enforced by
-#: ``jaxflight.fit``'s box constraints. Incidence: a change [rad], per group in FIT_GROUPS order
-#: (the fin and the airframe pinned: a fin incidence would trim the symmetric part with sideslip).
+#: ``jaxflight.fit``'s box constraints. Incidence: a change [rad], per group in FIT_GROUPS order (the
+#: airframe's pinned: it has no lift). Control gains per axis (aileron, elevator, rudder, flap):
+#: the elevator's free within [0.7, 1.3], the others pinned at 1 (not fitted).
 FIT_BOUNDS = {"cl_scale": (0.8, 1.25), "cd_scale": (0.5, 2.0),
-              "incidence": ([-math.radians(2.0)] * 3 + [-1e-9, -1e-9], [math.radians(2.0)] * 3 + [1e-9, 1e-9]),
-              "control_gain": (0.7, 1.3)}
-#: prior sigmas (natural units): the bounds' half-widths, weak
-FIT_PRIORS = {"cl_scale": 0.2, "cd_scale": 0.5, "incidence": [math.radians(2.0)] * 3 + [1e-7, 1e-7],
-              "control_gain": 0.2}
+              "incidence": ([-math.radians(2.0)] * 2 + [-1e-9], [math.radians(2.0)] * 2 + [1e-9]),
+              "control_gain": ([_GAIN_PIN[0], 0.7, _GAIN_PIN[0], _GAIN_PIN[0]],
+                               [_GAIN_PIN[1], 1.3, _GAIN_PIN[1], _GAIN_PIN[1]])}
+#: prior sigmas (natural units): weak, about the bounds' half-widths
+FIT_PRIORS = {"cl_scale": 0.2, "cd_scale": 0.5, "incidence": [math.radians(2.0)] * 2 + [1e-7],
+              "control_gain": [1e-7, 0.2, 1e-7, 1e-7]}
 #: C_L limits of each table's rows, from its section's source data [A&vD] (see the module doc):
 #: (lower, upper) for the clean and plain-flapped rows, and the slotted-flap row's upper limit.
 TABLE_CL_LIMITS = {"naca2412_aileron": (-1.05, 1.60), "naca2412_flap": (-1.05, 1.60),
@@ -314,13 +327,12 @@ ABS_CL_MAX = 3.0
 
 
 def fitted_from_params(p: dict) -> dict:
-    """The fit's parameters (``FitResult.params``, labels like ``cl_scale[inner wing]``) as c172_toml's
+    """The fit's parameters (``FitResult.params``, labels like ``cl_scale[wing]``) as c172_toml's
     ``fitted`` dict."""
     return {"cl_scale": {g: p[f"cl_scale[{g}]"] for g in LIFTING if f"cl_scale[{g}]" in p},
             "cd_scale": {g: p[f"cd_scale[{g}]"] for g in LIFTING + ("airframe",) if f"cd_scale[{g}]" in p},
-            "incidence_deg": {g: math.degrees(p[f"incidence[{g}]"]) for g in LIFTING[:3] if f"incidence[{g}]" in p},
-            "control_gain": {c: p[f"control_gain[{c}]"] for c in ("aileron", "elevator", "rudder")
-                             if f"control_gain[{c}]" in p}}
+            "incidence_deg": {g: math.degrees(p[f"incidence[{g}]"]) for g in LIFTING if f"incidence[{g}]" in p},
+            "control_gain": {c: p[f"control_gain[{c}]"] for c in ("elevator",) if f"control_gain[{c}]" in p}}
 
 
 def check_bounds(text: str) -> dict:
@@ -366,7 +378,15 @@ def _clip_rows(name: str, rows: dict) -> dict:
     return out
 
 
-def c172_toml(fitted: dict | None = None, note: str = "") -> str:
+#: the wing's downwash at the tail, lagged by l_t / V (``jaxflight.core.downwash``: d eps / d alpha =
+#: 2 C_L,alpha,w / (pi AR) from the panels' geometry and tables): the wing panels and the tail panels
+DOWNWASH = {"wing": ["port aileron", "port flap", "starboard flap", "starboard aileron"],
+            "tail": ["port elevator", "starboard elevator"]}
+#: whether the file carries the downwash (an aircraft file field of jaxflight with downwash lag)
+WITH_DOWNWASH = False  # True once the downwash lag (branch lag) is merged
+
+
+def c172_toml(fitted: dict | None = None, note: str = "", downwash: bool | None = None) -> str:
     """The aircraft file text; ``fitted``: {"engine": {...}, "cl_scale": {group: s}, "cd_scale": {...},
     "incidence_deg": {group: d}, "control_gain": {control: g}} from the JSBSim refinement (each
     inside FIT_BOUNDS; the tables' C_L are clipped to TABLE_CL_LIMITS after scaling)."""
@@ -393,7 +413,13 @@ def c172_toml(fitted: dict | None = None, note: str = "") -> str:
     out += ['name = "c172"',
             'description = "Cessna 172P element model: public geometry, NACA 2412 / 0012 sections, c172p\'s '
             'mass properties, refined within physical bounds against JSBSim c172p"',
-            "", "[units]", 'length = "ft"', 'mass = "lb"', 'force = "lbf"', 'angle = "deg"', 'power = "hp"', "",
+            "", "[units]", 'length = "ft"', 'mass = "lb"', 'force = "lbf"', 'angle = "deg"', 'power = "hp"', ""]
+    if WITH_DOWNWASH if downwash is None else downwash:
+        names = lambda v: "[" + ", ".join(f'"{n}"' for n in v) + "]"  # noqa: E731
+        out += ["[aerodynamics]",
+                "# the wing's downwash at the tail elements, lagged by l_t / V (d eps / d alpha from the geometry)",
+                f"downwash = {{ wing = {names(DOWNWASH['wing'])}, tail = {names(DOWNWASH['tail'])} }}", ""]
+    out += [
             "[propulsion]",
             "# 160 hp [POH]; eta 0.8 (typical); static thrust, throttle and blend exponents fitted to c172p's",
             "# engine and propeller thrust at 1000 m (benchmarks/c172_jsbsim.py, fit_engine).",
@@ -424,14 +450,14 @@ def c172_toml(fitted: dict | None = None, note: str = "") -> str:
         return "\n".join(lines) + "\n"
 
     ch, dn, upd = AILERON
-    out.append(table("naca2412_aileron", NACA2412, flap_rows(NACA2412, ch, dn, upd), "outer wing",
+    out.append(table("naca2412_aileron", NACA2412, flap_rows(NACA2412, ch, dn, upd), "wing",
                      f"NACA 2412 [A&vD] with a plain aileron c_f/c = {ch}: down row +{dn} deg, up row -{upd} deg"))
     flap = (np.array(NACA2412["cl"]) + FLAP_DCL_30, np.array(NACA2412["cl"]),
             np.array(NACA2412["cd"]) + 1.7 * 0.3**1.38 * math.sin(math.radians(30.0)) ** 2, np.array(NACA2412["cd"]))
-    out.append(table("naca2412_flap", NACA2412, flap, "inner wing",
+    out.append(table("naca2412_flap", NACA2412, flap, "wing",
                      f"NACA 2412 [A&vD]; down row: 30 deg slotted flap, C_L + {FLAP_DCL_30} (estimate); no up row"))
     ch, dn, upd = ELEVATOR
-    out.append(table("naca0012_elevator", NACA0012, flap_rows(NACA0012, ch, dn, upd), "elevator",
+    out.append(table("naca0012_elevator", NACA0012, flap_rows(NACA0012, ch, dn, upd), "tail",
                      f"NACA 0012 [A&vD] with an elevator c_f/c = {ch}: down row +{dn} deg, up row -{upd} deg"))
     ch, dn, upd = RUDDER
     out.append(table("naca0012_rudder", NACA0012, flap_rows(NACA0012, ch, dn, upd), "fin",
