@@ -353,7 +353,8 @@ def check_bounds(text: str) -> dict:
             out[f"{name}.{k} within [{lo:g}, {top:g}]"] = bool(v.min() >= lo - 1e-9 and v.max() <= top + 1e-9)
             out[f"{name}.{k} |C_L| <= {ABS_CL_MAX:g}"] = bool(np.abs(v).max() <= ABS_CL_MAX)
     limits = {"cl_scale": FIT_BOUNDS["cl_scale"], "cd_scale": FIT_BOUNDS["cd_scale"],
-              "control_gain": FIT_BOUNDS["control_gain"], "incidence_deg": (-2.0, 2.0)}
+              "control_gain": (FIT_BOUNDS["control_gain"][0][1], FIT_BOUNDS["control_gain"][1][1]),
+              "incidence_deg": (-2.0, 2.0)}
     for line in text.splitlines():
         if not line.startswith("# fitted "):
             continue
@@ -403,7 +404,7 @@ def c172_toml(fitted: dict | None = None, note: str = "", downwash: bool | None 
         "# Physical bounds of the fit (enforced by jaxflight.fit's box constraints): section C_L scales",
         f"# [{FIT_BOUNDS['cl_scale'][0]:g}, {FIT_BOUNDS['cl_scale'][1]:g}], C_D scales [{FIT_BOUNDS['cd_scale'][0]:g}, "
         f"{FIT_BOUNDS['cd_scale'][1]:g}], incidence changes +-2 deg,",
-        f"# control gains [{FIT_BOUNDS['control_gain'][0]:g}, {FIT_BOUNDS['control_gain'][1]:g}]; every table's C_L "
+        "# the elevator's gain [0.7, 1.3] (the lateral model is not fitted); every table's C_L "
         "clipped to its section's source data [A&vD]: NACA 2412",
         f"# rows within [-1.05, 1.60], the 30 deg slotted-flap row <= {SLOTTED_FLAP_CL_MAX:g}, NACA 0012 rows within "
         f"+-1.40; |C_L| <= {ABS_CL_MAX:g} everywhere.",
