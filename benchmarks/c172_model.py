@@ -300,24 +300,34 @@ def _elements():
 
 
 # --- the fit's groups and physical bounds ------------------------------------------------------
-#: fit groups: the wing (its spanwise loading is the lifting line's, not a fitted quantity), the
-#: horizontal tail, and the airframe's drag. The lateral-directional model (fin, ailerons, rudder,
-#: the fuselage's side force) is not fitted: it comes from the sections, the lifting line and DATCOM.
+#: fit groups: the wing, the horizontal tail (and the airframe, pinned). Free (FIT_FREE): the wing's
+#: and the tail's incidences (rigging, the sections' zero-lift angle at the flight Reynolds number,
+#: the local flow angle at the tail) and the elevator's gain. Not fitted: the lift slopes (the
+#: lifting line's, which set the roll damping too), the drag, and the lateral-directional model
+#: (fin, ailerons, rudder, the fuselage's side force: the sections, the lifting line and DATCOM).
+#: (Freeing the tail's C_L scale and the airframe's C_D scale too, within the bounds below, met one
+#: criterion fewer: the fit raised the airframe's drag by 19 %, trim throttle at 60 m/s +0.08.)
 FIT_GROUPS = {"wing": ["port aileron", "port flap", "starboard flap", "starboard aileron"],
               "tail": ["port elevator", "starboard elevator"], "airframe": ["airframe"]}
+FIT_FREE = "incidence,control_gain"
 LIFTING = ("wing", "tail")
-_GAIN_PIN = (1.0 - 1e-9, 1.0 + 1e-9)
+_PIN = 1e-9
 #: the physical bounds of every fitted parameter (natural units; see the module doc), enforced by
-#: ``jaxflight.fit``'s box constraints. Incidence: a change [rad], per group in FIT_GROUPS order (the
-#: airframe's pinned: it has no lift). Control gains per axis (aileron, elevator, rudder, flap):
-#: the elevator's free within [0.7, 1.3], the others pinned at 1 (not fitted).
-FIT_BOUNDS = {"cl_scale": (0.8, 1.25), "cd_scale": (0.5, 2.0),
-              "incidence": ([-math.radians(2.0)] * 2 + [-1e-9], [math.radians(2.0)] * 2 + [1e-9]),
-              "control_gain": ([_GAIN_PIN[0], 0.7, _GAIN_PIN[0], _GAIN_PIN[0]],
-                               [_GAIN_PIN[1], 1.3, _GAIN_PIN[1], _GAIN_PIN[1]])}
-#: prior sigmas (natural units): weak, about the bounds' half-widths
-FIT_PRIORS = {"cl_scale": 0.2, "cd_scale": 0.5, "incidence": [math.radians(2.0)] * 2 + [1e-7],
-              "control_gain": [1e-7, 0.2, 1e-7, 1e-7]}
+#: ``jaxflight.fit``'s box constraints, per group in FIT_GROUPS order (wing, tail, airframe) or per
+#: control axis (aileron, elevator, rudder, flap); a pinned parameter's bounds are nominal +-1e-9.
+#: C_L scales: the wing's pinned at 1, the tail's within [0.8, 1.25]; C_D scales: the airframe's
+#: within [0.5, 2], the sections' pinned; incidence changes within +-2 deg (the airframe's pinned);
+#: control gains: the elevator's within [0.7, 1.3], the others pinned at 1.
+CL_SCALE_BOUNDS, CD_SCALE_BOUNDS, INCIDENCE_BOUND_DEG, GAIN_BOUNDS = (0.8, 1.25), (0.5, 2.0), 2.0, (0.7, 1.3)
+FIT_BOUNDS = {"cl_scale": ([1 - _PIN, CL_SCALE_BOUNDS[0]], [1 + _PIN, CL_SCALE_BOUNDS[1]]),
+              "cd_scale": ([1 - _PIN, 1 - _PIN, CD_SCALE_BOUNDS[0]], [1 + _PIN, 1 + _PIN, CD_SCALE_BOUNDS[1]]),
+              "incidence": ([-math.radians(INCIDENCE_BOUND_DEG)] * 2 + [-_PIN],
+                            [math.radians(INCIDENCE_BOUND_DEG)] * 2 + [_PIN]),
+              "control_gain": ([1 - _PIN, GAIN_BOUNDS[0], 1 - _PIN, 1 - _PIN],
+                               [1 + _PIN, GAIN_BOUNDS[1], 1 + _PIN, 1 + _PIN])}
+#: prior sigmas (natural units): weak on the free ones, tiny on the pinned ones
+FIT_PRIORS = {"cl_scale": [1e-7, 0.2], "cd_scale": [1e-7, 1e-7, 0.5],
+              "incidence": [math.radians(2.0)] * 2 + [1e-7], "control_gain": [1e-7, 0.2, 1e-7, 1e-7]}
 #: C_L limits of each table's rows, from its section's source data [A&vD] (see the module doc):
 #: (lower, upper) for the clean and plain-flapped rows, and the slotted-flap row's upper limit.
 TABLE_CL_LIMITS = {"naca2412_aileron": (-1.05, 1.60), "naca2412_flap": (-1.05, 1.60),
@@ -329,8 +339,8 @@ ABS_CL_MAX = 3.0
 def fitted_from_params(p: dict) -> dict:
     """The fit's parameters (``FitResult.params``, labels like ``cl_scale[wing]``) as c172_toml's
     ``fitted`` dict."""
-    return {"cl_scale": {g: p[f"cl_scale[{g}]"] for g in LIFTING if f"cl_scale[{g}]" in p},
-            "cd_scale": {g: p[f"cd_scale[{g}]"] for g in LIFTING + ("airframe",) if f"cd_scale[{g}]" in p},
+    return {"cl_scale": {g: p[f"cl_scale[{g}]"] for g in ("tail",) if f"cl_scale[{g}]" in p},
+            "cd_scale": {g: p[f"cd_scale[{g}]"] for g in ("airframe",) if f"cd_scale[{g}]" in p},
             "incidence_deg": {g: math.degrees(p[f"incidence[{g}]"]) for g in LIFTING if f"incidence[{g}]" in p},
             "control_gain": {c: p[f"control_gain[{c}]"] for c in ("elevator",) if f"control_gain[{c}]" in p}}
 
@@ -352,9 +362,8 @@ def check_bounds(text: str) -> dict:
             top = SLOTTED_FLAP_CL_MAX if (name == "naca2412_flap" and k == "cl_down") else hi
             out[f"{name}.{k} within [{lo:g}, {top:g}]"] = bool(v.min() >= lo - 1e-9 and v.max() <= top + 1e-9)
             out[f"{name}.{k} |C_L| <= {ABS_CL_MAX:g}"] = bool(np.abs(v).max() <= ABS_CL_MAX)
-    limits = {"cl_scale": FIT_BOUNDS["cl_scale"], "cd_scale": FIT_BOUNDS["cd_scale"],
-              "control_gain": (FIT_BOUNDS["control_gain"][0][1], FIT_BOUNDS["control_gain"][1][1]),
-              "incidence_deg": (-2.0, 2.0)}
+    limits = {"cl_scale": CL_SCALE_BOUNDS, "cd_scale": CD_SCALE_BOUNDS, "control_gain": GAIN_BOUNDS,
+              "incidence_deg": (-INCIDENCE_BOUND_DEG, INCIDENCE_BOUND_DEG)}
     for line in text.splitlines():
         if not line.startswith("# fitted "):
             continue
@@ -401,11 +410,12 @@ def c172_toml(fitted: dict | None = None, note: str = "", downwash: bool | None 
         "# [Ander] Anderson). Refined against JSBSim's c172p by benchmarks/c172_jsbsim.py, which also",
         "# validates it (docs/aircraft_models.md); 'fitted' marks every number the refinement changed.",
         "# The aircraft is c172p's as loaded: 1880 lb (empty 1500 lb, pilot 180 lb, fuel 2 x 100 lb).",
-        "# Physical bounds of the fit (enforced by jaxflight.fit's box constraints): section C_L scales",
-        f"# [{FIT_BOUNDS['cl_scale'][0]:g}, {FIT_BOUNDS['cl_scale'][1]:g}], C_D scales [{FIT_BOUNDS['cd_scale'][0]:g}, "
-        f"{FIT_BOUNDS['cd_scale'][1]:g}], incidence changes +-2 deg,",
-        "# the elevator's gain [0.7, 1.3] (the lateral model is not fitted); every table's C_L "
-        "clipped to its section's source data [A&vD]: NACA 2412",
+        "# Physical bounds of the fit (enforced by jaxflight.fit's box constraints): the tail's C_L scale",
+        f"# [{CL_SCALE_BOUNDS[0]:g}, {CL_SCALE_BOUNDS[1]:g}], the airframe's C_D scale [{CD_SCALE_BOUNDS[0]:g}, "
+        f"{CD_SCALE_BOUNDS[1]:g}], wing and tail incidence changes +-{INCIDENCE_BOUND_DEG:g} deg,",
+        f"# the elevator's gain [{GAIN_BOUNDS[0]:g}, {GAIN_BOUNDS[1]:g}] (nothing else is fitted: the wing's lift "
+        "slope, the sections' drag, the lateral model);",
+        "# every table's C_L clipped to its section's source data [A&vD]: NACA 2412",
         f"# rows within [-1.05, 1.60], the 30 deg slotted-flap row <= {SLOTTED_FLAP_CL_MAX:g}, NACA 0012 rows within "
         f"+-1.40; |C_L| <= {ABS_CL_MAX:g} everywhere.",
     ]

@@ -1,4 +1,4 @@
-"""Markdown tables of benchmarks/results/c172_jsbsim.json (c172p) and c172x_jsbsim.json (for docs/aircraft_models.md).
+"""Markdown tables of benchmarks/results/c172_jsbsim.json (c172p) and c172x_jsbsim.json (for docs/c172.md).
 
     python benchmarks/c172_table.py [results.json [second.json]]
 """
@@ -57,7 +57,8 @@ def tables(d: dict, model: str, label: str = "refined") -> str:
     out.append("")
     out.append(f"Held-out manoeuvres at 50 m/s, 1000 m, 30 s open loop from each model's trim (RMS error; "
                f"criteria < 1 m/s, < 5 m, < 2 deg, < 2 deg){', nominal -> fitted' if nom else ''}:\n")
-    out.append("| manoeuvre | airspeed [m/s] | altitude [m] | roll [deg] | pitch [deg] | JSBSim's roll excursion [deg] |")
+    out.append("| manoeuvre | airspeed [m/s] | altitude [m] | roll [deg] | pitch [deg] "
+               "| JSBSim's roll excursion [deg] |")
     out.append("|---|---|---|---|---|---|")
     for name, m in res["manoeuvres"].items():
         r = m["rms"]
@@ -70,7 +71,8 @@ def tables(d: dict, model: str, label: str = "refined") -> str:
     out.append("")
     out.append(f"Linear modes: natural frequency [rad/s] (phugoid: period [s]; spiral: time to double [s], negative "
                f"= time to halve), jaxflight / JSBSim {model}'s linearisation (ratio" + ("; nominal's" if nom else "")
-               + "); criteria: frequencies within 20 %, phugoid period within 15 %, spiral sign and time within 30 %:\n")
+               + "); criteria: frequencies within 20 %, phugoid period within 15 %, spiral sign and time "
+               "within 30 %:\n")
     out.append("| V [m/s] | " + " | ".join(MODES) + " |")
     out.append("|---|---|---|---|---|---|")
     for v, rows in res["modes"].items():
@@ -82,8 +84,9 @@ def tables(d: dict, model: str, label: str = "refined") -> str:
             continue
         sc = r["score"]
         failed = [k for k, ok in r["checks"].items() if not ok]
-        out.append(f"{key.capitalize()} model against {model}: {sc['total']} of {sc['of']} criteria (trim {sc['trim']}, "
-                   f"manoeuvres {sc['manoeuvres']}, modes {sc['modes']}); not met: {'; '.join(failed) or 'none'}.")
+        out.append(f"{key.capitalize()} model against {model}: {sc['total']} of {sc['of']} criteria (trim "
+                   f"{sc['trim']}, manoeuvres {sc['manoeuvres']}, modes {sc['modes']}); not met: "
+                   f"{'; '.join(failed) or 'none'}.")
     return "\n".join(out)
 
 
