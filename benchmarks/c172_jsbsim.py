@@ -15,12 +15,13 @@ builds c172p's mass, CG and inertia as loaded. c172x stays a documented second c
 model is not fitted to it.
 
 Refinement (``--refine``), on records that the validation does not use (``jaxflight.fit``,
-multiple shooting, Levenberg-Marquardt): the longitudinal model only, C_L and C_D scales and
-incidences of the wing and the horizontal tail, the airframe's C_D scale and the elevator's gain,
-every one inside the physical bounds of ``c172_model.FIT_BOUNDS`` (enforced by the fit's box
-constraints: C_L scales [0.8, 1.25], C_D scales [0.5, 2], incidences +-2 deg, elevator gain
-[0.7, 1.3]); the tables are written with their C_L clipped to the section's source data
-(``c172_model``). The lateral-directional model is not fitted (lifting line, DATCOM). JSBSim
+multiple shooting, Levenberg-Marquardt): the longitudinal model only, the wing's and the tail's
+incidences, the tail's C_L scale, the airframe's C_D scale and the elevator's gain, every one
+inside the physical bounds of ``c172_model.FIT_BOUNDS`` (enforced by the fit's box constraints:
+C_L scale [0.8, 1.25], C_D scale [0.5, 2], incidences +-2 deg, elevator gain [0.7, 1.3]); the
+tables are written with their C_L clipped to the section's source data (``c172_model``). The
+wing's lift slope (the lifting line's) and the lateral-directional model (lifting line, DATCOM)
+are not fitted. JSBSim
 c172p records at 1000 m: steady level flight at 32, 42 and 58 m/s and, at 45 m/s, an elevator
 3-2-1-1 and a throttle doublet (10 s each), with the sensor noise of ``records.TYPICAL_NOISE``;
 5 s shooting segments.
@@ -60,7 +61,7 @@ OUT_SECOND = Path(__file__).parent / "results" / "c172x_jsbsim.json"
 MODEL_FILE = Path(jf.__file__).parent / "data" / "c172.toml"
 ALTITUDE = V.ALTITUDE
 GROUPS = c172_model.FIT_GROUPS
-FREE = "cl_scale,cd_scale,incidence,control_gain"
+FREE = c172_model.FIT_FREE
 EVERY = 6  # JSBSim steps per record sample: 20 Hz
 SEGMENT = 100  # samples per multiple-shooting segment (5 s)
 

@@ -1,6 +1,7 @@
-"""The shipped Cessna 172 (``jf.load_aircraft("c172")``): its file, its mass properties against
-JSBSim's c172x, trim and 60 s of flight, every CLI command with ``--aircraft c172``, and one small
-check against JSBSim itself when it is installed (the full validation is benchmarks/c172_jsbsim.py).
+"""The shipped Cessna 172 (``jf.load_aircraft("c172")``): its file and its physical bounds, its mass
+properties, level trims at four speeds and mode frequencies at 50 m/s against JSBSim's c172p itself
+(JSBSim is in the ``test`` extra: these run on every CI run), trim and 60 s of flight, and every
+CLI command with ``--aircraft c172``. The full 34 criteria are benchmarks/c172_jsbsim.py's.
 """
 
 import csv
@@ -9,7 +10,16 @@ import math
 import jax
 import numpy as np
 import pytest
-from tolerances import SIX_DIGITS_ATOL
+from tolerances import (
+    C172_INERTIA_RTOL,
+    C172_MODE_FREQUENCY_RTOL,
+    C172_TRIM_ALPHA_DEG,
+    C172_TRIM_ELEVATOR,
+    C172_TRIM_THROTTLE,
+    F64_IDENTITY,
+    SIX_DIGITS_ATOL,
+    SIX_DIGITS_RTOL,
+)
 
 import jaxflight as jf
 
@@ -26,33 +36,90 @@ def test_file_validates_and_carries_its_sources(c172):
     from jaxflight.io.aircraft_file import SHIPPED, _DATA
 
     text = (_DATA / SHIPPED["c172"]).read_text()
-    for key in ("[POH]", "[JSB]", "[A&vD]", "NACA 2412", "NACA 0012"):
+    for key in ("[POH]", "[JSB]", "[A&vD]", "[DATCOM]", "NACA 2412", "NACA 0012", "c172p"):
         assert key in text, key
-    assert c172.name == "c172" and c172.num_elements == 17
+    assert c172.name == "c172" and c172.num_elements == 12
     assert c172.element_names[:7] == ("port aileron", "port flap", "starboard flap", "starboard aileron",
                                       "port elevator", "starboard elevator", "fin")
-    # published geometry: 174 ft^2 of wing on a 36 ft span (aspect ratio 7.45), 21.9 and 16.5 ft^2 of tail
+    # c172p's metrics: 174 ft^2 of wing on a 35.8 ft span (aspect ratio 7.37), 21.9 and 16.5 ft^2 of tail
     area = np.asarray(c172.area) / FT**2
-    assert area[:4].sum() == pytest.approx(174.0, rel=1e-9)
-    assert area[4:6].sum() == pytest.approx(21.9, rel=1e-9) and area[6] == pytest.approx(16.5, rel=1e-9)
-    np.testing.assert_allclose(np.asarray(c172.tables.aspect_ratio)[:4], 36.0**2 / 174.0, rtol=1e-5)
+    assert area[:4].sum() == pytest.approx(174.0, rel=F64_IDENTITY)
+    assert area[4:6].sum() == pytest.approx(21.9, rel=F64_IDENTITY)
+    assert area[6] == pytest.approx(16.5, rel=F64_IDENTITY)
+    np.testing.assert_allclose(np.asarray(c172.tables.aspect_ratio)[:4], 35.8**2 / 174.0, rtol=SIX_DIGITS_RTOL)
     span = 2 * np.max(np.abs(np.asarray(c172.element_position)[:4, 1])) / FT
-    assert 24.0 < span < 36.0  # panel centroids inside the 36 ft span
+    assert 24.0 < span < 35.8  # panel centroids inside the span
     assert float(c172.power) > 0.0 and float(c172.max_thrust) == 0.0
 
 
-def test_mass_properties_are_jsbsim_c172x_loaded(c172):
-    """JSBSim 1.3.3's c172x as shipped (inertia/* properties after loading): 2480 lb, CG, inertia."""
-    assert float(c172.mass) / LB == pytest.approx(2480.0, rel=1e-9)
+def test_mass_properties_are_jsbsim_c172p_loaded(c172):
+    """Mass, CG and inertia against JSBSim's c172p as it loads it (inertia/* properties)."""
+    from benchmarks import jsbsim_reference as J
+
+    ref = J.mass_properties("c172p")
+    assert float(c172.mass) == pytest.approx(ref["mass"], rel=C172_INERTIA_RTOL)
     cg_in = np.asarray(c172.cg) / 0.0254
     # JSBSim structural frame (x aft, y right, z up) -> design frame (x forward, y port, z up)
-    # (its lateral CG, 4.23 in right, is mostly an 80 lb point mass 144 in out on the right wing, which the
-    # model splits into two 40 lb halves at +-144 in: the CG moves by 80 * 144 / 2480 in, the inertia by < 0.5 %)
-    np.testing.assert_allclose([-cg_in[0], -cg_in[1], cg_in[2]],
-                               [45.48951612903226, 4.22741935483871 - 80.0 * 144.0 / 2480.0, 35.42701612903226],
-                               rtol=0, atol=SIX_DIGITS_ATOL)  # the file keeps 6 significant digits
+    np.testing.assert_allclose([-cg_in[0], -cg_in[1], cg_in[2]], ref["cg_in"], rtol=0,
+                               atol=SIX_DIGITS_ATOL)  # the file keeps 6 significant digits
     inertia = np.diag(np.asarray(c172.inertia)) / (SLUG * FT * FT)
-    np.testing.assert_allclose(inertia, [2095.7348788760423, 1505.011877980948, 3150.439300659332], rtol=5e-3)
+    np.testing.assert_allclose(inertia, ref["inertia_slug_ft2"][:3], rtol=C172_INERTIA_RTOL)
+
+
+def test_fitted_parameters_inside_their_physical_bounds():
+    """Every fitted number of the shipped file inside the bounds that benchmarks/c172_model.py states."""
+    from benchmarks import c172_model
+    from jaxflight.io.aircraft_file import SHIPPED, _DATA
+
+    result = c172_model.check_bounds((_DATA / SHIPPED["c172"]).read_text())
+    assert result and all(result.values()), [k for k, ok in result.items() if not ok]
+    assert any(k.startswith(("incidence_deg[", "control_gain[")) for k in result)  # the fitted values were read
+
+
+@pytest.fixture(scope="module")
+def c172p_trims():
+    from benchmarks import jsbsim_reference as J
+
+    return J.trims("c172p", C172_TRIM_SPEEDS, 1000.0)
+
+
+#: the fast test's four trim speeds [m/s]: 35-60 m/s (at 30 m/s the shipped model's trim throttle is
+#: 0.06 below c172p's, one of the criteria benchmarks/c172_jsbsim.py reports as not met)
+C172_TRIM_SPEEDS = (35.0, 45.0, 55.0, 60.0)
+
+
+def test_level_trims_against_jsbsim_c172p(c172, c172p_trims):
+    """Level trim at 35, 45, 55, 60 m/s, 1000 m: alpha, throttle and elevator against JSBSim's c172p."""
+    speeds = np.array([t["airspeed"] for t in c172p_trims])
+    with jax.enable_x64(True):
+        ours = jf.trim(c172, speeds, 1000.0)
+    assert bool(np.all(np.asarray(ours.converged))), ours.describe()
+    np.testing.assert_allclose(np.degrees(np.asarray(ours.alpha)), [math.degrees(t["alpha"]) for t in c172p_trims],
+                               rtol=0, atol=C172_TRIM_ALPHA_DEG)
+    np.testing.assert_allclose(np.asarray(ours.controls.throttle), [t["throttle"] for t in c172p_trims], rtol=0,
+                               atol=C172_TRIM_THROTTLE)
+    np.testing.assert_allclose(np.asarray(ours.controls.elevator), [t["elevator"] for t in c172p_trims], rtol=0,
+                               atol=C172_TRIM_ELEVATOR)
+
+
+def test_mode_frequencies_against_jsbsim_c172p(c172):
+    """Natural frequencies at 50 m/s, 1000 m against the eigenvalues of JSBSim's own linearisation."""
+    from benchmarks import jsbsim_reference as J
+
+    ref = J.linear_modes("c172p", 50.0, 1000.0)
+    theirs = J.classify(ref["longitudinal"], ref["lateral"])
+    with jax.enable_x64(True):
+        trim = jf.trim(c172, 50.0, 1000.0)
+        ours = {m.name: m for m in jf.modes(jf.linearize(c172, trim))}
+    for name in C172_MODES_CHECKED:
+        assert abs(ours[name].natural_frequency / abs(theirs[name]) - 1) <= C172_MODE_FREQUENCY_RTOL, (
+            name, ours[name].natural_frequency, abs(theirs[name]))
+
+
+#: the modes whose frequency the fast test checks (the spiral is judged by its time to double in
+#: the benchmark, not by a frequency; the roll subsidence is 1.33 times c172p's without the
+#: lifting-line factors per loading)
+C172_MODES_CHECKED = ("short period", "phugoid", "dutch roll")
 
 
 def test_trims_and_flies_60_s_from_trim(c172):
@@ -99,26 +166,4 @@ def test_every_cli_command_takes_aircraft_c172(tmp_path, capsys):
     assert main(["fit", str(records), "--aircraft", "c172", "--free", "cl_scale", "--groups", "demo",
                  "--adam-steps", "5", "--finish-steps", "3", "--no-progress", "--no-plot",
                  "--out", str(tmp_path / "fitted.toml")]) == 0
-    assert jf.load_aircraft(tmp_path / "fitted.toml").num_elements == 17
-
-
-def test_smoke_against_jsbsim_trim(tmp_path, monkeypatch):
-    """Level trim at 50 m/s, 1000 m against JSBSim's c172x (skipped without the bench extra)."""
-    jsbsim = pytest.importorskip("jsbsim")
-    monkeypatch.chdir(tmp_path)  # c172x writes JSBout172B.csv to the working directory
-    fdm = jsbsim.FGFDMExec(None)
-    fdm.set_debug_level(0)
-    assert fdm.load_model("c172x")
-    fdm.disable_output()  # no JSBout172B.csv in the working directory
-    fdm["ic/h-sl-ft"] = 1000.0 / FT
-    fdm["ic/vt-fps"] = 50.0 / FT
-    fdm["ic/gamma-deg"] = 0.0
-    fdm.run_ic()
-    fdm["propulsion/set-running"] = -1
-    fdm["simulation/do_simple_trim"] = 1
-    elevator_deg = math.degrees(fdm["fcs/elevator-pos-rad"])
-    with jax.enable_x64(True):
-        ours = jf.trim(jf.load_aircraft("c172"), 50.0, 1000.0, method="newton")
-    assert abs(math.degrees(float(ours.alpha)) - fdm["aero/alpha-deg"]) < 1.0
-    assert abs(float(ours.controls.throttle) - fdm["fcs/throttle-cmd-norm"]) < 0.05
-    assert np.sign(float(ours.controls.elevator)) == np.sign(elevator_deg)
+    assert jf.load_aircraft(tmp_path / "fitted.toml").num_elements == 12
