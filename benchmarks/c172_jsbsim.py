@@ -124,9 +124,9 @@ def fit_engine(model: str = MODEL, log=print) -> dict:
 def refine(log=print, adam_steps: int = 30, finish_steps: int = 30) -> tuple[dict, dict]:
     """Fit the bounded parameters of ``c172_model.FIT_BOUNDS`` to c172p records; (fitted, info)."""
     t0 = time.perf_counter()
-    engine = fit_engine(log=log)
+    engine = {"params": {}} if c172_model.TABLE_PROPELLER else fit_engine(log=log)
     nominal = jf.aircraft_from_dict(tomllib.loads(c172_model.c172_toml({"engine": engine["params"]})),
-                                    source="c172 nominal, engine fitted")
+                                    source="c172 nominal")
     recs = training_records()
     log(f"JSBSim training records: {time.perf_counter() - t0:.1f} s")
     with jax.enable_x64(True):

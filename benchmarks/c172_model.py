@@ -125,7 +125,7 @@ PANELS = [  # name, y centroid [in] (structural, + right), area [ft^2], table, c
 GEOMETRIC_DIHEDRAL_DEG = 1.73  # [POH]
 #: whether the element model applies the antisymmetric lifting-line factor to antisymmetric loading
 #: (True once the lifting-line factors per loading, branch liftline, are merged)
-ANTISYMMETRIC_LIFTING_LINE = False
+ANTISYMMETRIC_LIFTING_LINE = True  # the lifting-line factors per loading (merged)
 
 
 def high_wing_dihedral_deg(z_w_ft: float = -2.0, body_depth_ft: float = 4.0,
@@ -388,6 +388,55 @@ def _clip_rows(name: str, rows: dict) -> dict:
     return out
 
 
+#: the table propeller (jaxflight.core.propulsion) instead of the simple one
+TABLE_PROPELLER = False  # measured: see docs/c172.md (the table propeller met one criterion fewer, fitted and nominal)
+#: the engine's full-throttle power is proportional to rpm (constant torque): 0.0773 hp per rpm, as
+#: JSBSim's c172p engine (eng_io320.xml's piston model) makes it at full throttle with its propeller
+#: frozen-airframe at 35 and 50 m/s (211 hp at 2732 rpm, 222 hp at 2868 rpm: the model exceeds the
+#: O-320's 160 hp rating as the fixed-pitch propeller overspeeds); the throttle's power fraction
+#: from the same runs at throttle 0.2-0.9 (power over the full-throttle power at that rpm, the mean
+#: of the two speeds). Measured with the engine settled 12 s, airframe frozen, 1000 m.
+ENGINE_HP_PER_RPM = 0.0773
+ENGINE_THROTTLE = [0.0, 0.2, 0.3, 0.4, 0.5, 0.6, 0.7, 0.8, 0.9, 1.0]
+ENGINE_POWER_FRACTION = [0.0, 0.08, 0.117, 0.176, 0.253, 0.355, 0.495, 0.682, 0.89, 1.0]
+
+
+def _jsbsim_propeller_tables():
+    """(J, C_T, C_P) of JSBSim's prop_75in2f.xml (the active tables), read from JSBSim's wheel."""
+    import xml.etree.ElementTree as ET
+    from pathlib import Path
+
+    import jsbsim
+
+    root = ET.parse(Path(jsbsim.get_default_root_dir()) / "engine" / "prop_75in2f.xml").getroot()
+    tabs = {}
+    for t in root.iter("table"):
+        rows = np.array([[float(x) for x in line.split()] for line in t.findtext("tableData").strip().splitlines()])
+        tabs[t.get("name")] = rows
+    ct, cp = tabs["C_THRUST"], tabs["C_POWER"]
+    j = np.union1d(ct[:, 0], cp[:, 0])
+    return j, np.interp(j, ct[:, 0], ct[:, 1]), np.interp(j, cp[:, 0], cp[:, 1])
+
+
+def _table_propeller_toml() -> list:
+    j, ct, cp = _jsbsim_propeller_tables()
+    fmt = lambda v: "[" + ", ".join(f"{x:.6g}" for x in v) + "]"  # noqa: E731
+    pos = _design(THRUSTER)
+    return ["[propulsion]",
+            "# A fixed-pitch table propeller (jaxflight.core.propulsion) and a piston engine:",
+            "# JSBSim c172p's propeller, engine/prop_75in2f.xml (75 in, two blades, 1.67 slug ft^2, its active",
+            "# C_THRUST and C_POWER tables), at c172p's thruster position; the engine as benchmarks/c172_model.py",
+            "# states (ENGINE_HP_PER_RPM, ENGINE_POWER_FRACTION: measured from JSBSim's eng_io320 engine).",
+            "[propulsion.propeller]",
+            "diameter = 6.25", f"advance_ratio = {fmt(j)}", f"thrust_coefficient = {fmt(ct)}",
+            f"power_coefficient = {fmt(cp)}", f"inertia = {1.67 * LB_PER_SLUG:.6g}", "sense = 1",
+            "position = [" + ", ".join(f"{c:.6g}" for c in pos) + "]",
+            "[propulsion.engine]", "rpm = [500.0, 3000.0]",
+            f"power = [{ENGINE_HP_PER_RPM * 500:.6g}, {ENGINE_HP_PER_RPM * 3000:.6g}]",
+            f"throttle = {fmt(ENGINE_THROTTLE)}", f"power_fraction = {fmt(ENGINE_POWER_FRACTION)}",
+            'density_lapse = "gagg_ferrar"', ""]
+
+
 #: the wing's downwash at the tail, lagged by l_t / V (``jaxflight.core.downwash``: d eps / d alpha =
 #: 2 C_L,alpha,w / (pi AR) from the panels' geometry and tables): the wing panels and the tail panels
 DOWNWASH = {"wing": ["port aileron", "port flap", "starboard flap", "starboard aileron"],
@@ -430,7 +479,10 @@ def c172_toml(fitted: dict | None = None, note: str = "", downwash: bool | None 
         out += ["[aerodynamics]",
                 "# the wing's downwash at the tail elements, lagged by l_t / V (d eps / d alpha from the geometry)",
                 f"downwash = {{ wing = {names(DOWNWASH['wing'])}, tail = {names(DOWNWASH['tail'])} }}", ""]
-    out += [
+    if TABLE_PROPELLER:
+        out += _table_propeller_toml()
+    else:
+        out += [
             "[propulsion]",
             "# 160 hp [POH]; eta 0.8 (typical); static thrust, throttle and blend exponents fitted to c172p's",
             "# engine and propeller thrust at 1000 m (benchmarks/c172_jsbsim.py, fit_engine).",

@@ -117,9 +117,8 @@ def test_mode_frequencies_against_jsbsim_c172p(c172):
 
 
 #: the modes whose frequency the fast test checks (the spiral is judged by its time to double in
-#: the benchmark, not by a frequency; the roll subsidence is 1.33 times c172p's without the
-#: lifting-line factors per loading)
-C172_MODES_CHECKED = ("short period", "phugoid", "dutch roll")
+#: the benchmark, not by a frequency)
+C172_MODES_CHECKED = ("short period", "phugoid", "dutch roll", "roll subsidence")
 
 
 def test_trims_and_flies_60_s_from_trim(c172):
