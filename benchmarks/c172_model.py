@@ -442,7 +442,7 @@ def _table_propeller_toml() -> list:
 DOWNWASH = {"wing": ["port aileron", "port flap", "starboard flap", "starboard aileron"],
             "tail": ["port elevator", "starboard elevator"]}
 #: whether the file carries the downwash (an aircraft file field of jaxflight with downwash lag)
-WITH_DOWNWASH = False  # True once the downwash lag (branch lag) is merged
+WITH_DOWNWASH = False  # True once the downwash lag (branch lag, READY 13:18, not merged here: conflicts) is in
 
 
 def c172_toml(fitted: dict | None = None, note: str = "", downwash: bool | None = None) -> str:
