@@ -186,8 +186,8 @@ def readme_block(doc: dict, results_path: str, png_path: str | None) -> str:
     parts = [BEGIN, f"From `{results_path}`: {_head(doc)}", "",
              "Million aircraft-steps/s (float32 rows are compared with the C reference in float32):", "",
              step_table(doc, README_N), "",
-             f"All batch sizes, memory, gradients, trim and Monte Carlo rows and the plot: "
-             f"[docs/performance.md](docs/performance.md#latest-suite-run).", END]
+             "All batch sizes, memory, gradients, trim and Monte Carlo rows and the plot: "
+             "[docs/performance.md](docs/performance.md#latest-suite-run).", END]
     return "\n".join(parts)
 
 

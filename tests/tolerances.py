@@ -146,6 +146,8 @@ VIEWER_HUD_ATOL, VIEWER_Y_ATOL = 0.006, 6e-4
 HUD_ALTITUDE_ATOL, HUD_LOAD_FACTOR_ATOL = 0.06, 2e-3
 #: Numbers typed in a data file with 6 significant digits (the C172 file's CG) [m].
 SIX_DIGITS_ATOL = 1e-3
+#: Numbers typed in a data file with 6 significant digits, relative.
+SIX_DIGITS_RTOL = 1e-5
 #: Tacview ACMI text keeps three decimals of seconds and degrees.
 ACMI_DECIMALS = 1e-3
 #: What the ACMI writer's stated rounding allows: 7 decimals of a degree (<= 0.6 cm), 2 of a metre
@@ -183,8 +185,26 @@ PA28_JSBSIM_TRIM_THRUST_RTOL = 0.35
 #: Its trimmed throttle against JSBSim's (both on propC8v's 27 deg tables; the engine here has a constant
 #: full-throttle torque, JSBSim's its manifold-pressure model): measured 0.10 low at 46 m/s, 0.055 at 50 m/s.
 PA28_JSBSIM_TRIM_THROTTLE = 0.15
+#: The C172 against JSBSim's c172p (tests/test_c172.py; the issue-22 criteria of
+#: benchmarks/jsbsim_validation.py): level-trim angle of attack [deg], throttle [0-1] and elevator
+#: [jaxflight units, 1 = full deflection: 23 deg down / 28 deg up], and the relative error of a mode's
+#: natural frequency. Model tolerances: two different models of one aircraft.
+C172_TRIM_ALPHA_DEG = 1.0
+C172_TRIM_THROTTLE = 0.05
+C172_TRIM_ELEVATOR = 0.1
+C172_MODE_FREQUENCY_RTOL = 0.2
+#: The C172 file's mass properties against c172p's as JSBSim loads it: 17 elements' numbers kept
+#: to 6 significant digits, summed (parallel axes) [relative].
+C172_INERTIA_RTOL = 1e-4
 
-__all__ = ["ACMI_ANGLE_ATOL_DEG", "ACMI_DECIMALS", "ACMI_POSITION_ATOL_M", "CENTRAL_DIFFERENCE_ATOL",
+__all__ = ["C172_INERTIA_RTOL", "C172_MODE_FREQUENCY_RTOL", "C172_TRIM_ALPHA_DEG", "C172_TRIM_ELEVATOR",
+           "C172_TRIM_THROTTLE", "ACMI_ANGLE_ATOL_DEG", "ACMI_DECIMALS", "ACMI_POSITION_ATOL_M", "CODEGEN_LOADS_RTOL",
+           "CODEGEN_ROLLOUT_RTOL",
+           "F32_IDENTITY", "F32_SHORT_CHAIN", "F64_IDENTITY", "F64_JACOBIAN_MODES", "F64_REORDERED", "F64_SHORT_CHAIN",
+           "FINITE_DIFFERENCE_ATOL", "FINITE_DIFFERENCE_RTOL", "FIT_PREDICTION_ATOL", "RTOL", "ROUNDOFF",
+           "SIX_DIGITS_ATOL", "SIX_DIGITS_RTOL", "tol"]
+
+__all__ += ["ACMI_ANGLE_ATOL_DEG", "ACMI_DECIMALS", "ACMI_POSITION_ATOL_M", "CENTRAL_DIFFERENCE_ATOL",
            "CENTRAL_DIFFERENCE_FORMULA_RTOL", "CENTRAL_DIFFERENCE_RTOL", "CENTRAL_DIFFERENCE_SMOOTH_ATOL",
            "CENTRAL_DIFFERENCE_SMOOTH_RTOL", "CHECKCASE_TIME_ATOL", "CODEGEN_LOADS_RTOL", "CODEGEN_ROLLOUT_RTOL",
            "DERIVATIVE_PATHS_ATOL", "DERIVATIVE_PATHS_RTOL", "F32_ANGLE", "F32_IDENTITY", "F32_SHORT_CHAIN",
@@ -223,3 +243,5 @@ STRIP_QUADRATURE_RTOL = 1e-5
 ELEMENT_RULE_RTOL, ELEMENT_RULE_ATOL = 1e-9, 1e-8
 
 __all__ += ["ELEMENT_RULE_ATOL", "ELEMENT_RULE_RTOL", "ROLL_DAMPING_RTOL", "STRIP_QUADRATURE_RTOL"]
+
+__all__ = sorted(set(__all__))  # the blocks above were appended by separate changes
