@@ -1,4 +1,5 @@
-/* Measured floating-point peak of this CPU: independent FMA chains on 512-bit vectors, all OpenMP threads.
+/* Measured floating-point peak of this CPU: independent FMA chains on its widest vectors (512-bit with
+ * AVX-512, else 256-bit: a 512-bit vector cannot sit in one AVX2 register), all OpenMP threads.
  *
  * Each thread runs NACC independent accumulators acc = acc * a + b (one FMA, 2 FLOPs per lane),
  * enough to cover the FMA latency on two ports; best of 3 alternating rounds of best-of-5 timings.
@@ -10,8 +11,13 @@
 #include <stdlib.h>
 
 #define NACC 16
-typedef float vf __attribute__((vector_size(64)));
-typedef double vd __attribute__((vector_size(64)));
+#if defined(__AVX512F__)
+#define VBYTES 64
+#else
+#define VBYTES 32
+#endif
+typedef float vf __attribute__((vector_size(VBYTES)));
+typedef double vd __attribute__((vector_size(VBYTES)));
 
 #define KERNEL(NAME, V, T, LANES)                                                  \
     static double NAME(long iters)                                               \
@@ -34,8 +40,8 @@ typedef double vd __attribute__((vector_size(64)));
         return sink;                                                             \
     }
 
-KERNEL(run_f32, vf, float, 16)
-KERNEL(run_f64, vd, double, 8)
+KERNEL(run_f32, vf, float, VBYTES / 4)
+KERNEL(run_f64, vd, double, VBYTES / 8)
 
 static double rate(double (*fn)(long), int lanes, double seconds, int threads, double *sink)
 {
@@ -64,7 +70,7 @@ int main(int argc, char **argv)
     int threads = omp_get_max_threads();
     double f32 = 0, f64 = 0;
     for (int round = 0; round < 3; round++) { /* alternate: a burst of foreign load hits both alike */
-        double a = rate(run_f32, 16, seconds, threads, &sink), b = rate(run_f64, 8, seconds, threads, &sink);
+        double a = rate(run_f32, VBYTES / 4, seconds, threads, &sink), b = rate(run_f64, VBYTES / 8, seconds, threads, &sink);
         f32 = a > f32 ? a : f32;
         f64 = b > f64 ? b : f64;
     }
