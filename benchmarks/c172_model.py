@@ -251,6 +251,33 @@ def _design(p):
     return (-x / 12.0, -y / 12.0, z / 12.0)
 
 
+def airframe_balance(lifting: list, empty: tuple) -> tuple:
+    """The airframe element that keeps the empty aircraft's mass, CG and inertia [JSB] once the lifting
+    elements' structure is taken out of it.
+
+    Args:
+      lifting: element dicts with "mass" [lb], "pos" (structural frame [in]) and "inertia" (local,
+        [lb ft^2]).
+      empty: (mass [lb], CG (3,) [in], (Ixx, Iyy, Izz) [slug ft^2] about the empty CG).
+    Returns:
+      (mass [lb], position (3,) [in], local principal inertia (3,) [lb ft^2]).
+    Raises:
+      ValueError: the lifting elements alone exceed the empty inertia on some axis.
+    """
+    m_e, p_e, j_e = empty
+    m_air = m_e - sum(e["mass"] for e in lifting)
+    p_air = tuple((m_e * p_e[i] - sum(e["mass"] * e["pos"][i] for e in lifting)) / m_air for i in range(3))
+    j_other = np.zeros(3)
+    for e in list(lifting) + [dict(mass=m_air, pos=p_air, inertia=(0.0, 0.0, 0.0))]:
+        r = (np.array(e["pos"]) - np.array(p_e)) / 12.0
+        j_other += e["mass"] * np.array([r[1] ** 2 + r[2] ** 2, r[0] ** 2 + r[2] ** 2, r[0] ** 2 + r[1] ** 2])
+        j_other += np.array(e["inertia"])
+    local = np.array(j_e) * LB_PER_SLUG - j_other
+    if np.any(local <= 0.0):
+        raise ValueError(f"the airframe element's local inertia came out non-positive: {local}")
+    return m_air, p_air, tuple(local)
+
+
 def _elements():
     """(name, mass lb, structural position in, local inertia lb ft^2, extra fields) of every element."""
     els = []
@@ -277,19 +304,9 @@ def _elements():
     els.append(dict(name="fuselage side", mass=1.0, pos=FUSELAGE_SIDE_STATION, inertia=(0.0, 0.0, 0.0),
                     incidence=0.0, dihedral=90.0, area=fuselage_side_area(CG_STATION_IN), table="fuselage_side",
                     deflection={}, ar=FUSELAGE_SIDE_AR))
-    # the airframe: empty weight minus the lifting elements' structure, keeping the empty CG and inertia
-    m_e, p_e, j_e = EMPTY
-    lifting = list(els)
-    m_air = m_e - sum(e["mass"] for e in lifting)
-    p_air = tuple((m_e * p_e[i] - sum(e["mass"] * e["pos"][i] for e in lifting)) / m_air for i in range(3))
-    j_target = np.array(j_e) * LB_PER_SLUG  # lb ft^2 about the empty CG
-    j_other = np.zeros(3)
-    for e in lifting + [dict(mass=m_air, pos=p_air, inertia=(0.0, 0.0, 0.0))]:
-        r = (np.array(e["pos"]) - np.array(p_e)) / 12.0
-        j_other += e["mass"] * np.array([r[1] ** 2 + r[2] ** 2, r[0] ** 2 + r[2] ** 2, r[0] ** 2 + r[1] ** 2])
-        j_other += np.array(e["inertia"])
+    m_air, p_air, local = airframe_balance(els, EMPTY)
     area, cd = FUSELAGE
-    els.append(dict(name="airframe", mass=m_air, pos=p_air, inertia=tuple(j_target - j_other), incidence=0.0,
+    els.append(dict(name="airframe", mass=m_air, pos=p_air, inertia=local, incidence=0.0,
                     dihedral=0.0, area=area, drag=cd))
     for name, m, p in POINT_MASSES:
         els.append(dict(name=name, mass=m, pos=p, inertia=(0.0, 0.0, 0.0)))
@@ -416,6 +433,20 @@ def _jsbsim_propeller_tables():
     ct, cp = tabs["C_THRUST"], tabs["C_POWER"]
     j = np.union1d(ct[:, 0], cp[:, 0])
     return j, np.interp(j, ct[:, 0], ct[:, 1]), np.interp(j, cp[:, 0], cp[:, 1])
+
+
+def table_toml(name: str, section: dict, rows=None, description: str = "") -> str:
+    """One ``[tables.NAME]`` block of an aircraft file: a section's alpha / cl / cd and, for a
+    surface with a flap, its ``flap_rows`` (cl_down, cl_up, cd_down, cd_up)."""
+    lines = [f"[tables.{name}]"]
+    if description:
+        lines.append(f'description = "{description}"')
+    fmt = lambda v: "[" + ", ".join(f"{x:.6g}" for x in v) + "]"  # noqa: E731
+    lines += [f"alpha = {fmt(section['alpha'])}", f"cl = {fmt(section['cl'])}", f"cd = {fmt(section['cd'])}"]
+    if rows is not None:
+        cl_d, cl_u, cd_d, cd_u = rows
+        lines += [f"cl_down = {fmt(cl_d)}", f"cl_up = {fmt(cl_u)}", f"cd_down = {fmt(cd_d)}", f"cd_up = {fmt(cd_u)}"]
+    return "\n".join(lines) + "\n"
 
 
 def _table_propeller_toml() -> list:

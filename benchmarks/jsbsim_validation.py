@@ -124,14 +124,20 @@ def manoeuvres(aircraft, model: str, speed: float = HELD_OUT_SPEED, duration: fl
             delta = run["controls"] - run["trim"][None, :]
             dt = EVERY * J.DT_SIM
             sim = simulate(ac, trim, u_trim[None, :] + delta, dt)
-            ref = dict(airspeed=run["outputs"][:, 0], altitude=run["outputs"][:, 1],
-                       roll=np.degrees(run["outputs"][:, 4]), pitch=np.degrees(run["outputs"][:, 5]))
-            rms = {k: float(np.sqrt(np.mean((sim[k] - ref[k]) ** 2))) for k in ref}
-            peak = {k: float(np.max(np.abs(ref[k] - ref[k][0]))) for k in ref}
-            out[name] = dict(rms=rms, jsbsim_peak_excursion=peak, dt=dt,
-                             series={k: dict(jaxflight=sim[k][::10].tolist(), jsbsim=ref[k][::10].tolist())
-                                     for k in ref})
+            out[name] = manoeuvre_errors(sim, run["outputs"], dt)
     return out
+
+
+def manoeuvre_errors(sim: dict, outputs: np.ndarray, dt: float) -> dict:
+    """One held-out manoeuvre scored: RMS errors of airspeed [m/s], altitude [m], roll and pitch [deg]
+    of ``sim`` (``simulate``'s series) against JSBSim's ``outputs`` (T, channels of ``fly``), JSBSim's
+    peak excursions from its start, and both series every 10th sample."""
+    ref = dict(airspeed=outputs[:, 0], altitude=outputs[:, 1], roll=np.degrees(outputs[:, 4]),
+               pitch=np.degrees(outputs[:, 5]))
+    rms = {k: float(np.sqrt(np.mean((sim[k] - ref[k]) ** 2))) for k in ref}
+    peak = {k: float(np.max(np.abs(ref[k] - ref[k][0]))) for k in ref}
+    return dict(rms=rms, jsbsim_peak_excursion=peak, dt=dt,
+                series={k: dict(jaxflight=sim[k][::10].tolist(), jsbsim=ref[k][::10].tolist()) for k in ref})
 
 
 def _eig_dict(lam):

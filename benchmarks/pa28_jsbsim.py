@@ -73,13 +73,7 @@ def manoeuvres(aircraft, speed=MANOEUVRE_SPEED, duration=V.HELD_OUT_DURATION, al
             delta = controls - trim_u[None, :]
             dt = V.EVERY * J.DT_SIM
             sim = V.simulate(ac, trim, u_trim[None, :] + delta, dt)
-            ref = dict(airspeed=run["outputs"][:, 0], altitude=run["outputs"][:, 1],
-                       roll=np.degrees(run["outputs"][:, 4]), pitch=np.degrees(run["outputs"][:, 5]))
-            rms = {k: float(np.sqrt(np.mean((sim[k] - ref[k]) ** 2))) for k in ref}
-            peak = {k: float(np.max(np.abs(ref[k] - ref[k][0]))) for k in ref}
-            out[name] = dict(rms=rms, jsbsim_peak_excursion=peak, dt=dt,
-                             series={k: dict(jaxflight=sim[k][::10].tolist(), jsbsim=ref[k][::10].tolist())
-                                     for k in ref})
+            out[name] = V.manoeuvre_errors(sim, run["outputs"], dt)
     return out
 
 

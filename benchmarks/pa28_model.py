@@ -49,7 +49,7 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-from benchmarks.c172_model import NACA0012, _table_toml, flap_rows
+from benchmarks.c172_model import NACA0012, airframe_balance, flap_rows, table_toml
 
 LB_PER_SLUG = 32.174048556430449  # lb (mass) per slug
 OUT = Path(__file__).resolve().parents[1] / "jaxflight" / "data" / "pa28.toml"
@@ -209,21 +209,9 @@ def _elements():
                     incidence=0.0, dihedral=90.0, area=VTAIL_AREA, table="naca0012_rudder",
                     deflection={"rudder": 1.0}, ar=VTAIL_AR))
     # the airframe: empty weight minus the lifting elements' structure, keeping the empty CG and inertia
-    m_e, p_e, j_e = EMPTY
-    lifting = list(els)
-    m_air = m_e - sum(e["mass"] for e in lifting)
-    p_air = tuple((m_e * p_e[i] - sum(e["mass"] * e["pos"][i] for e in lifting)) / m_air for i in range(3))
-    j_target = np.array(j_e) * LB_PER_SLUG  # lb ft^2 about the empty CG
-    j_other = np.zeros(3)
-    for e in lifting + [dict(mass=m_air, pos=p_air, inertia=(0.0, 0.0, 0.0))]:
-        r = (np.array(e["pos"]) - np.array(p_e)) / 12.0
-        j_other += e["mass"] * np.array([r[1] ** 2 + r[2] ** 2, r[0] ** 2 + r[2] ** 2, r[0] ** 2 + r[1] ** 2])
-        j_other += np.array(e["inertia"])
+    m_air, p_air, local = airframe_balance(els, EMPTY)
     area, cd = FUSELAGE
-    local = j_target - j_other
-    if np.any(local <= 0.0):
-        raise ValueError(f"the airframe element's local inertia came out non-positive: {local}")
-    els.append(dict(name="airframe", mass=m_air, pos=p_air, inertia=tuple(local), area=area, drag=cd))
+    els.append(dict(name="airframe", mass=m_air, pos=p_air, inertia=local, area=area, drag=cd))
     for name, m, p in POINT_MASSES + TANKS:
         els.append(dict(name=name, mass=m, pos=p, inertia=(0.0, 0.0, 0.0)))
     return els
@@ -288,19 +276,19 @@ def pa28_toml() -> str:
         "", "[units]", 'length = "ft"', 'mass = "lb"', 'force = "lbf"', 'angle = "deg"', 'power = "hp"', "",
         ] + (_table_propulsion() if PROPELLER == "table" else _simple_propulsion(eng))
     ch, dn, upd = AILERON
-    out.append(_table_toml("naca652415_aileron", NACA652415, flap_rows(NACA652415, ch, dn, upd),
+    out.append(table_toml("naca652415_aileron", NACA652415, flap_rows(NACA652415, ch, dn, upd),
                            f"NACA 65(2)-415 [A&vD] with a plain aileron c_f/c = {ch} [Ander]: down row +{dn} deg, "
                            f"up row -{upd} deg"))
     ch, dn, dcl = FLAP
     cl = np.array(NACA652415["cl"])
     cd = np.array(NACA652415["cd"])
     rows = (cl + dcl, cl, cd + 1.7 * ch**1.38 * math.sin(math.radians(dn)) ** 2, cd)
-    out.append(_table_toml("naca652415_flap", NACA652415, rows,
+    out.append(table_toml("naca652415_flap", NACA652415, rows,
                            f"NACA 65(2)-415 [A&vD]; down row: {dn:g} deg plain flap c_f/c = {ch}, C_L + {dcl} [Raym]; "
                            "no up row"))
-    out.append(_table_toml("naca0012", NACA0012, None, "NACA 0012 [A&vD]: the all-moving stabilator"))
+    out.append(table_toml("naca0012", NACA0012, None, "NACA 0012 [A&vD]: the all-moving stabilator"))
     ch, dn, upd = RUDDER
-    out.append(_table_toml("naca0012_rudder", NACA0012, flap_rows(NACA0012, ch, dn, upd),
+    out.append(table_toml("naca0012_rudder", NACA0012, flap_rows(NACA0012, ch, dn, upd),
                            f"NACA 0012 [A&vD] with a rudder c_f/c = {ch} [Ander]: +-{dn:g} deg (+ rudder: yaw right)"))
     out.append("# Design frame: JSBSim's structural frame of pa28 turned to x forward, y port, z up, in feet.")
     for e in _elements():
