@@ -16,7 +16,14 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 from scipy import signal, stats
-from tolerances import F32_IDENTITY, F32_SHORT_CHAIN, SAMPLE_VARIANCE_ATOL, SAMPLE_VARIANCE_RTOL, SAMPLED_FUNCTION_RTOL, tol
+from tolerances import (
+    F32_IDENTITY,
+    F32_SHORT_CHAIN,
+    SAMPLE_VARIANCE_ATOL,
+    SAMPLE_VARIANCE_RTOL,
+    SAMPLED_FUNCTION_RTOL,
+    tol,
+)
 
 from jaxflight.environment import wind as w
 
